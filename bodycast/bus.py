@@ -1,0 +1,260 @@
+"""Publisher/subscriber helpers over pyzmq, one endpoint per topic (see schemas/topics.toml).
+
+Frames of every message: ``[topic, transport, body, *buffers]`` where ``transport`` is msgpack
+``[tseq, pub_mono_ns, pub_wall_ns]`` stamped by the process that sent it on this socket, and
+``body, *buffers`` is :mod:`bodycast.codec` output (byte-identical through record and replay).
+
+* High-water marks are explicit (``hwm``; default from the topic's rate) and every SUB socket has
+  ``ZMQ_MAXMSGSIZE`` = the topic's ``max_bytes`` (a larger frame closes that peer's connection).
+* Latched topics use a last-value cache in the publisher: it binds an XPUB socket with
+  ``XPUB_VERBOSE`` and, whenever a subscription arrives, re-sends its last message with the same
+  ``tseq``. Subscribers that already had it see a duplicate ``tseq`` and skip it (counted as
+  ``duplicates``, not a drop). The publisher must be serviced: :meth:`Bus.poll` does that.
+* Sequence gaps are counted per topic from ``tseq`` (a lower ``tseq`` = publisher restart).
+* ``latest_only`` subscriptions drain the socket on each poll and keep only the newest message
+  (older ones counted as ``superseded``), for consumers slower than the topic's rate.
+* Invalid input is dropped with a counted, rate-limited logged reason (:mod:`bodycast.drops`).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import msgpack
+import zmq
+
+from . import codec, registry
+from .drops import DropCounter
+from .schema import Invalid
+
+log = logging.getLogger("bodycast.bus")
+SocketHook = Callable[[zmq.Socket, str], None]  # (socket, "pub" | "sub") -> None, e.g. CURVE set-up
+
+
+@dataclass
+class TopicStats:
+    messages: int = 0
+    bytes: int = 0  # serialized bytes that crossed the socket, all frames
+    gaps: int = 0
+    duplicates: int = 0
+    superseded: int = 0
+    last_recv_mono: float = 0.0
+    latency_ms: deque = field(default_factory=lambda: deque(maxlen=2048))  # recv wall - pub wall (last hop)
+    source_latency_ms: deque = field(default_factory=lambda: deque(maxlen=2048))  # recv wall - header stamp
+    _last_tseq: int = -1
+
+
+def default_hwm(topic: registry.Topic) -> int:
+    # Large frames: a few in flight is plenty (latency beats completeness); small: ~3 s of queue.
+    if topic.max_bytes >= 1_000_000 and not topic.latched:
+        return 4
+    return max(16, int(topic.rate_hz * 3))
+
+
+class Publisher:
+    def __init__(self, bus: "Bus", topic: str, endpoint: str | None = None, hwm: int | None = None):
+        self.bus = bus
+        self.topic = registry.load().topic(topic)
+        self.name = topic
+        self._tname = topic.encode()
+        self.sock = bus.ctx.socket(zmq.XPUB)
+        self.sock.setsockopt(zmq.SNDHWM, hwm or default_hwm(self.topic))
+        self.sock.setsockopt(zmq.LINGER, 500)
+        self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)
+        if bus.hook:
+            bus.hook(self.sock, "pub")
+        self.endpoint = endpoint or registry.bind_endpoint(self.topic)
+        self.sock.bind(self.endpoint)
+        self.tseq = 0
+        self.last: list | None = None
+        self.sent = 0
+        self.sent_bytes = 0
+        self.subscribers = 0
+
+    def publish(self, fields: dict, seq: int, stamp_ns: int | None = None, frame_id: str = "") -> int:
+        """Encode, validate and send one message; returns its serialized size in bytes."""
+        hdr = codec.make_header(self.topic.schema, seq, time.time_ns() if stamp_ns is None else stamp_ns, frame_id)
+        return self.send_parts(codec.encode(hdr, fields))
+
+    def send_parts(self, parts: list) -> int:
+        """Send already-encoded ``[body, *buffers]`` unchanged (replay, relays)."""
+        self.tseq += 1
+        meta = msgpack.packb([self.tseq, time.monotonic_ns(), time.time_ns()])
+        frames = [self._tname, meta, *parts]
+        self._send(frames)
+        if self.topic.latched:
+            self.last = frames
+        n = sum(len(memoryview(f).cast("B")) for f in frames)
+        self.sent += 1
+        self.sent_bytes += n
+        return n
+
+    def _send(self, frames):
+        try:
+            self.sock.send_multipart(frames, copy=False, flags=zmq.NOBLOCK)
+        except zmq.Again:  # XPUB only raises with XPUB_NODROP; kept for safety
+            self.bus.drops.drop(self.name, "send_hwm")
+
+    def service(self) -> None:
+        """Answer subscription events: re-send the latched value to a new subscriber."""
+        while True:
+            try:
+                ev = self.sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            if ev[:1] == b"\x01":
+                self.subscribers += 1
+                if self.last is not None and self._tname.startswith(ev[1:]):
+                    self._send(self.last)
+            elif ev[:1] == b"\x00":
+                self.subscribers = max(0, self.subscribers - 1)
+
+    def close(self):
+        self.sock.close()
+
+
+class Subscription:
+    def __init__(self, bus: "Bus", topic: str, endpoint: str | None = None, latest_only: bool = False,
+                 hwm: int | None = None, validate: bool = True):
+        self.bus = bus
+        self.topic = registry.load().topic(topic)
+        self.name = topic
+        self.latest_only = latest_only
+        self.validate = validate
+        self.sock = bus.ctx.socket(zmq.SUB)
+        self.sock.setsockopt(zmq.RCVHWM, hwm or (2 if latest_only else default_hwm(self.topic)))
+        self.sock.setsockopt(zmq.MAXMSGSIZE, self.topic.max_bytes)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        if bus.hook:
+            bus.hook(self.sock, "sub")
+        self.sock.setsockopt(zmq.SUBSCRIBE, topic.encode())
+        self.endpoint = endpoint or registry.connect_endpoint(self.topic)
+        self.sock.connect(self.endpoint)
+        self.stats = bus.stats.setdefault(topic, TopicStats())
+
+    def read(self) -> list[codec.Message]:
+        """Non-blocking: everything waiting on the socket, decoded and validated."""
+        raw = []
+        while True:
+            try:
+                raw.append(self.sock.recv_multipart(zmq.NOBLOCK, copy=False))
+            except zmq.Again:
+                break
+        out = []
+        for frames in raw:
+            m = self._accept(frames)
+            if m is not None:
+                out.append(m)
+        if self.latest_only and len(out) > 1:
+            self.stats.superseded += len(out) - 1
+            out = out[-1:]
+        return out
+
+    def _accept(self, frames) -> codec.Message | None:
+        now_wall = time.time_ns()
+        st = self.stats
+        nbytes = sum(len(f.buffer) for f in frames)
+        st.messages += 1
+        st.bytes += nbytes
+        st.last_recv_mono = time.monotonic()
+        try:
+            if len(frames) < 3 or frames[0].bytes != self.name.encode():
+                raise Invalid("bad_frames", f"{len(frames)} frames")
+            if nbytes > self.topic.max_bytes:
+                raise Invalid("too_large", f"{nbytes} bytes > {self.topic.max_bytes}")
+            try:
+                tseq, mono, wall = msgpack.unpackb(frames[1].bytes)
+                tseq, mono, wall = int(tseq), int(mono), int(wall)
+            except Exception as e:
+                raise Invalid("bad_transport", str(e)) from None
+            if tseq == st._last_tseq:
+                st.duplicates += 1  # latched re-send we already have
+                st.messages -= 1
+                st.bytes -= nbytes
+                return None
+            if st._last_tseq >= 0 and tseq > st._last_tseq + 1:
+                st.gaps += tseq - st._last_tseq - 1
+            st._last_tseq = tseq
+            msg = codec.decode([f.buffer for f in frames[2:]], topic=self.name, validate=self.validate)
+            if msg.header["schema"] != self.topic.schema:
+                raise Invalid("wrong_schema", f"{msg.header['schema']} on a {self.topic.schema} topic")
+        except Invalid as e:
+            self.bus.drops.drop(self.name, e.reason, e.detail)
+            return None
+        msg.nbytes = nbytes
+        msg.recv_wall_ns = now_wall
+        msg.transport = {"seq": tseq, "mono_ns": mono, "wall_ns": wall}
+        st.latency_ms.append((now_wall - wall) / 1e6)
+        st.source_latency_ms.append((now_wall - msg.header["stamp_ns"]) / 1e6)
+        return msg
+
+    def close(self):
+        self.sock.close()
+
+
+class Bus:
+    """One process's sockets. Not thread-safe: use it from the thread that made it."""
+
+    def __init__(self, service: str, ctx: zmq.Context | None = None, hook: SocketHook | None = None):
+        self.service = service
+        self.ctx = ctx or zmq.Context.instance()
+        self.hook = hook
+        self.drops = DropCounter()
+        self.stats: dict[str, TopicStats] = {}
+        self.pubs: dict[str, Publisher] = {}
+        self.subs: dict[str, Subscription] = {}
+        self._poller = zmq.Poller()
+        self._handlers: dict = {}
+
+    def add_handler(self, sock: zmq.Socket, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` from :meth:`poll` whenever ``sock`` is readable (health, control sockets)."""
+        self._handlers[sock] = fn
+        self._poller.register(sock, zmq.POLLIN)
+
+    def publisher(self, topic: str, **kw) -> Publisher:
+        p = Publisher(self, topic, **kw)
+        self.pubs[topic] = p
+        self._poller.register(p.sock, zmq.POLLIN)
+        return p
+
+    def subscribe(self, topic: str, **kw) -> Subscription:
+        s = Subscription(self, topic, **kw)
+        self.subs[topic] = s
+        self._poller.register(s.sock, zmq.POLLIN)
+        return s
+
+    def poll(self, timeout_ms: float = 100) -> list[codec.Message]:
+        """Wait up to ``timeout_ms`` for input; service latched publishers; return messages."""
+        out: list[codec.Message] = []
+        ready = dict(self._poller.poll(timeout_ms))
+        for p in self.pubs.values():
+            if p.sock in ready:
+                p.service()
+        for s in self.subs.values():
+            if s.sock in ready:
+                out.extend(s.read())
+        for sock, fn in self._handlers.items():
+            if sock in ready:
+                fn()
+        return out
+
+    def recv(self, topic: str, timeout_s: float = 5.0) -> codec.Message | None:
+        """Wait for the next valid message on one topic (others received meanwhile are discarded)."""
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            for m in self.poll(min(left, 0.1) * 1000):
+                if m.topic == topic:
+                    return m
+        return None
+
+    def close(self):
+        for s in [*self.pubs.values(), *self.subs.values()]:
+            s.close()
+        for sock in self._handlers:
+            sock.close()
+        self.pubs.clear()
+        self.subs.clear()
+        self._handlers.clear()

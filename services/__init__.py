@@ -1,0 +1,1 @@
+"""bodycast services: each folder is one independently run process (same name as its command)."""
