@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Iterator
 
 import msgpack
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer as _McapWriter
 
@@ -24,6 +24,7 @@ from . import registry
 from . import schema as schemas
 
 PROFILE = "bodycast"
+MAGIC = b"\x89MCAP0\r\n"
 
 
 def pack_parts(parts) -> bytes:
@@ -51,6 +52,7 @@ class Writer:
         self._last_flush = time.monotonic()
         self.messages = 0
         self.bytes = 0
+        self._flushed = 0
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
@@ -77,9 +79,17 @@ class Writer:
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
+    def tick(self) -> None:
+        """Flush if ``flush_interval_s`` has passed; call it while idle so a quiet topic's
+        last messages reach the disk too."""
+        if self.messages != self._flushed and time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
     def flush(self) -> None:
+        """Finish the chunk in progress and write it out (to the OS; no fsync)."""
         self._w.flush()
         self._last_flush = time.monotonic()
+        self._flushed = self.messages
 
     def close(self) -> None:
         if self._f.closed:
@@ -111,12 +121,22 @@ class ReadResult:
     channels: dict = field(default_factory=dict)  # topic -> {"latched": bool, "schema": name}
 
 
+def check_magic(path: str) -> None:
+    """Raise ValueError unless ``path`` starts with the MCAP magic (OSError if unreadable)."""
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    if head != MAGIC:
+        raise ValueError(f"{path}: not an MCAP file (starts with {head[:8]!r})")
+
+
 def read(path: str, topics: list[str] | None = None, result: ReadResult | None = None) -> Iterator[Record]:
     """Messages in file order. A file cut off mid-write ends the iteration at its last complete
-    record and sets ``result.truncated`` instead of raising."""
+    record and sets ``result.truncated`` instead of raising. A file that is not MCAP, or whose
+    messages are not bodycast frame lists, raises ValueError; a missing file raises OSError."""
     result = result if result is not None else ReadResult()
     want = set(topics) if topics else None
     chans: dict[int, Channel] = {}
+    check_magic(path)
     with open(path, "rb") as f:
         it = NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False)
         while True:
@@ -134,5 +154,27 @@ def read(path: str, topics: list[str] | None = None, result: ReadResult | None =
                                              "schema": sch.name if sch else ""}
             if want is not None and ch.topic not in want:
                 continue
-            yield Record(ch.topic, unpack_parts(msg.data), msg.log_time, msg.publish_time,
-                         ch.metadata.get("latched") == "true")
+            try:
+                parts = unpack_parts(msg.data)
+            except Exception as e:
+                raise ValueError(f"{path}: not a bodycast recording ({ch.topic}: {e})") from None
+            yield Record(ch.topic, parts, msg.log_time, msg.publish_time, ch.metadata.get("latched") == "true")
+
+
+def channels(path: str) -> dict:
+    """topic -> {"latched": bool, "schema": name} of every channel in the file: from the summary
+    section when the file was finished, else by reading it through (a truncated file)."""
+    check_magic(path)
+    try:
+        with open(path, "rb") as f:
+            summ = SeekingReader(f, validate_crcs=True).get_summary()
+        if summ is not None and summ.channels:
+            return {c.topic: {"latched": c.metadata.get("latched") == "true",
+                              "schema": summ.schemas[c.schema_id].name if c.schema_id in summ.schemas else ""}
+                    for c in summ.channels.values()}
+    except Exception:  # no footer / summary: fall back to a scan
+        pass
+    res = ReadResult()
+    for _ in read(path, result=res):
+        pass
+    return dict(res.channels)

@@ -27,26 +27,5 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 
-# The demo person: MakeHuman hm08 base mesh, rig and skin weights (CC0), shipped in the PyPI
-# wheel anny==0.6.2. Read out of the wheel, never imported (its code needs torch).
-mh=.assets/makehuman
-if [ ! -s "$mh/weights.default.json" ]; then
-  echo "setup: fetching the demo person (anny==0.6.2 wheel, CC0 MakeHuman assets)"
-  tmp=$(mktemp -d)
-  .venv/bin/python -m pip download -q --no-deps anny==0.6.2 -d "$tmp"
-  mkdir -p "$mh"
-  .venv/bin/python - "$tmp"/anny-0.6.2-*.whl "$mh" <<'PYEOF'
-import sys, zipfile, pathlib
-whl, out = sys.argv[1], pathlib.Path(sys.argv[2])
-want = {"anny/data/mpfb2/3dobjs/base.obj": "base.obj",
-        "anny/data/mpfb2/rigs/standard/rig.default.json": "rig.default.json",
-        "anny/data/mpfb2/rigs/standard/weights.default.json": "weights.default.json",
-        "anny/data/mpfb2/mesh_metadata/basemesh_vertex_groups.json": "basemesh_vertex_groups.json",
-        "anny/data/mpfb2/LICENSE.md": "LICENSE.mpfb2.CC0.md"}
-with zipfile.ZipFile(whl) as z:
-    for src, dst in want.items():
-        (out / dst).write_bytes(z.read(src))
-PYEOF
-  rm -rf "$tmp"
-fi
-echo "setup: ready (.venv, $mh)"
+bash scripts/fetch-person.sh .assets/makehuman
+echo "setup: ready (.venv, .assets/makehuman)"

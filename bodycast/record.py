@@ -1,0 +1,83 @@
+"""``bodycast record``: subscribe to registry topics and write every valid message to MCAP.
+
+Frames are written byte-identical (:mod:`bodycast.mcapio`): ``log_time`` = receive wall clock
+(ns), ``publish_time`` = the header's ``stamp_ns``. SIGTERM / SIGINT / ``--duration`` end the
+recording with the file finished (summary and footer written); the writer flushes a chunk every
+``--flush-interval`` seconds, so a recorder killed with SIGKILL loses at most that much.
+Runs as the Runtime ``record`` (``bodycast health record``).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import zmq
+
+from . import config, mcapio, registry
+from .service import Runtime
+
+DESCRIPTION = __doc__
+PROGRESS_S = 5.0
+
+
+def add_arguments(p):
+    p.add_argument("-o", "--output", required=True, metavar="FILE.mcap", help="file to write (overwritten)")
+    p.add_argument("--topics", nargs="+", metavar="T", help="topics to record (default: every registry topic)")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds (0 = until a signal)")
+    p.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
+                   help="write a chunk at least every S seconds (what a SIGKILL can lose)")
+    config.add_flags(p, config.COMMON)
+
+
+def summary(per_topic: dict, elapsed_s: float) -> str:
+    """One line: messages and payload bytes (as ``bodycast info`` counts them), per topic."""
+    parts = ", ".join(f"{t} {n} msgs {b} B" for t, (n, b) in sorted(per_topic.items())) or "no messages"
+    n = sum(v[0] for v in per_topic.values())
+    b = sum(v[1] for v in per_topic.values())
+    return f"record: {n} messages, {b} bytes in {elapsed_s:.1f} s ({parts})"
+
+
+def run(args) -> int:
+    cfg = config.load(config.COMMON, args)
+    reg = registry.load()
+    topics = args.topics or list(reg.topics)
+    for t in topics:
+        if t not in reg.topics:
+            print(f"bodycast record: unknown topic {t!r}", file=sys.stderr)
+            return 2
+    try:
+        rt = Runtime("record", cfg)
+    except zmq.ZMQError as e:
+        print(f"bodycast record: health endpoint: {e}", file=sys.stderr)
+        return 2
+    try:
+        w = mcapio.Writer(args.output, flush_interval_s=args.flush_interval)
+    except OSError as e:
+        print(f"bodycast record: cannot write {args.output}: {e}", file=sys.stderr)
+        rt.close()
+        return 2
+    per_topic: dict[str, tuple[int, int]] = {}
+    rt.status_fn = lambda: {"output": args.output, "messages": w.messages, "bytes": w.bytes}
+    for t in topics:
+        rt.bus.subscribe(t)
+    start = time.monotonic()
+    next_progress = start + PROGRESS_S
+    try:
+        while rt.running:
+            now = time.monotonic()
+            if args.duration and now - start >= args.duration:
+                break
+            left_ms = (start + args.duration - now) * 1000 if args.duration else 100
+            for m in rt.bus.poll(max(1, min(100, left_ms))):
+                w.write(m.topic, m.parts, m.recv_wall_ns, m.header["stamp_ns"])
+                n, b = per_topic.get(m.topic, (0, 0))
+                per_topic[m.topic] = (n + 1, b + sum(memoryview(p).nbytes for p in m.parts))
+            w.tick()
+            if now >= next_progress:
+                print(summary(per_topic, now - start), file=sys.stderr, flush=True)
+                next_progress = now + PROGRESS_S
+    finally:
+        w.close()
+        rt.close()
+    print(summary(per_topic, time.monotonic() - start) + f" -> {args.output}", file=sys.stderr, flush=True)
+    return 0

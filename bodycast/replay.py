@@ -1,0 +1,188 @@
+"""``bodycast replay``: republish an MCAP recording with its recorded timing.
+
+Replay stands in for the original publishers: it binds the registry endpoints of the recorded
+topics (Runtime ``replay``) and sends each recorded payload unchanged (``Publisher.send_parts``;
+only the transport frame is new) at its recorded receive time (``log_time``), scaled by
+``--rate``. Waits are precise: the bus is serviced (latched re-sends, health) until ~1.5 ms
+before a message is due, then the last stretch is spun.
+
+* ``--settle S`` (default 0.5): wait after binding, so subscribers connect before the first
+  message (PUB/SUB drops what is sent before a subscriber is connected).
+* ``--start S`` skips the first S seconds, but first sends the latest message of each latched
+  topic recorded before S (calibration, body model), so late-start consumers still get them.
+* ``--loop`` repeats the recording (timing restarts each pass; header stamps are unchanged).
+* ``--paused`` starts paused. SIGUSR1 toggles pause/resume (``kill -USR1 PID``); on a terminal,
+  Enter resumes too. While paused, latched topics keep being served.
+* ``--rate 0`` sends as fast as possible (high-water marks may then drop large frames).
+"""
+from __future__ import annotations
+
+import os
+import select
+import signal
+import sys
+import time
+
+import zmq
+
+from . import config, mcapio, registry
+from .service import Runtime
+
+DESCRIPTION = __doc__
+PROGRESS_S = 5.0
+SPIN_S = 0.0015
+
+
+def add_arguments(p):
+    p.add_argument("file", metavar="FILE.mcap")
+    p.add_argument("--rate", type=float, default=1.0, metavar="R", help="speed factor (2 = twice as fast, 0 = no waits)")
+    p.add_argument("--loop", action="store_true", help="repeat until stopped")
+    p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds (latched topics still sent)")
+    p.add_argument("--topics", nargs="+", metavar="T", help="replay only these topics")
+    p.add_argument("--paused", action="store_true", help="start paused; SIGUSR1 or Enter (on a tty) resumes")
+    p.add_argument("--settle", type=float, default=0.5, metavar="S", help="seconds to let subscribers connect first")
+    p.add_argument("--hold", type=float, default=0.0, metavar="S", help="keep serving latched topics S seconds after the end")
+    config.add_flags(p, config.COMMON)
+
+
+class Clock:
+    """Recording time -> monotonic deadlines, with pause/resume; services the bus while waiting."""
+
+    def __init__(self, rt: Runtime, rate: float, paused: bool = False):
+        self.rt = rt
+        self.rate = rate
+        self.paused = paused
+        self.origin = time.monotonic()
+        self.tty = sys.stdin.isatty() if sys.stdin else False
+
+    def reset(self) -> None:
+        self.origin = time.monotonic()
+
+    def toggle(self, *_):
+        self.paused = not self.paused
+
+    def _check_stdin(self) -> None:
+        if self.tty and select.select([sys.stdin], [], [], 0)[0]:
+            sys.stdin.readline()
+            self.paused = False
+
+    def hold_while_paused(self) -> None:
+        if not self.paused:
+            return
+        print("replay: paused (SIGUSR1" + (" or Enter" if self.tty else "") + f" resumes; pid {os.getpid()})",
+              file=sys.stderr, flush=True)
+        t = time.monotonic()
+        while self.paused and self.rt.running:
+            self.rt.bus.poll(50)
+            self._check_stdin()
+        self.origin += time.monotonic() - t
+        print("replay: resumed", file=sys.stderr, flush=True)
+
+    def wait(self, t_rec_s: float) -> None:
+        """Return when recording time ``t_rec_s`` (seconds since the replay origin) is due."""
+        if self.rate <= 0:
+            self.rt.bus.poll(0)
+            self.hold_while_paused()
+            return
+        while self.rt.running:
+            self.hold_while_paused()
+            left = self.origin + t_rec_s / self.rate - time.monotonic()
+            if left <= SPIN_S:
+                break
+            self.rt.bus.poll(min(left - SPIN_S, 0.05) * 1000)
+        deadline = self.origin + t_rec_s / self.rate
+        while time.monotonic() < deadline:
+            pass
+
+
+def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict) -> mcapio.ReadResult:
+    """One pass over the file. ``stats`` accumulates {"sent": n, "bytes": n}."""
+    res = mcapio.ReadResult()
+    held: dict[str, mcapio.Record] = {}
+    t_first = None
+    base = None
+    next_progress = time.monotonic() + PROGRESS_S
+
+    def send(rec):
+        stats["bytes"] += pubs[rec.topic].send_parts(rec.parts)
+        stats["sent"] += 1
+
+    for rec in mcapio.read(path, list(pubs), res):
+        if not clock.rt.running:
+            break
+        if t_first is None:
+            t_first = rec.log_time_ns
+        if (rec.log_time_ns - t_first) / 1e9 < start_s:
+            if rec.latched:
+                held[rec.topic] = rec
+            continue
+        if base is None:
+            clock.hold_while_paused()
+            for r in held.values():
+                send(r)
+            held.clear()
+            base = rec.log_time_ns
+            clock.reset()
+        clock.wait((rec.log_time_ns - base) / 1e9)
+        send(rec)
+        stats["timed"] += 1
+        if time.monotonic() >= next_progress:
+            print(f"replay: {stats['sent']} messages sent, at {(rec.log_time_ns - t_first) / 1e9:.1f} s of the file",
+                  file=sys.stderr, flush=True)
+            next_progress = time.monotonic() + PROGRESS_S
+    for r in held.values():  # --start beyond the last message: the latched values still go out
+        send(r)
+    return res
+
+
+def run(args) -> int:
+    cfg = config.load(config.COMMON, args)
+    reg = registry.load()
+    try:
+        chans = mcapio.channels(args.file)
+    except (OSError, ValueError) as e:
+        print(f"bodycast replay: {e}", file=sys.stderr)
+        return 2
+    topics = [t for t in chans if not args.topics or t in args.topics]
+    unknown = [t for t in topics if t not in reg.topics]
+    if unknown:
+        print(f"bodycast replay: skipping topics not in the registry: {', '.join(unknown)}", file=sys.stderr)
+    topics = [t for t in topics if t in reg.topics]
+    if not topics:
+        print(f"bodycast replay: nothing to replay in {args.file}", file=sys.stderr)
+        return 2
+    try:
+        rt = Runtime("replay", cfg)
+    except zmq.ZMQError as e:
+        print(f"bodycast replay: health endpoint: {e}", file=sys.stderr)
+        return 2
+    stats = {"sent": 0, "bytes": 0, "passes": 0, "timed": 0}
+    rt.status_fn = lambda: {"file": args.file, **stats}
+    clock = Clock(rt, args.rate, paused=args.paused)
+    prev_usr1 = signal.signal(signal.SIGUSR1, clock.toggle)
+    try:
+        pubs = {t: rt.bus.publisher(t) for t in topics}
+        end = time.monotonic() + args.settle
+        while rt.running and (left := end - time.monotonic()) > 0:
+            rt.bus.poll(left * 1000)
+        while rt.running:
+            timed = stats["timed"]
+            res = play_once(args.file, pubs, clock, args.start, stats)
+            stats["passes"] += 1
+            if res.truncated and stats["passes"] == 1:
+                print(f"replay: {args.file} is truncated ({res.error}); replayed what was readable",
+                      file=sys.stderr, flush=True)
+            if not args.loop or stats["timed"] == timed:  # nothing after --start: do not spin
+                break
+        end = time.monotonic() + args.hold
+        while rt.running and (left := end - time.monotonic()) > 0:
+            rt.bus.poll(min(left, 0.1) * 1000)
+    except (OSError, ValueError, zmq.ZMQError) as e:
+        print(f"bodycast replay: {e}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGUSR1, prev_usr1)
+        rt.close()
+    print(f"replay: {stats['sent']} messages, {stats['bytes']} bytes, {stats['passes']} pass(es) of {args.file}",
+          file=sys.stderr, flush=True)
+    return 0
