@@ -1,4 +1,4 @@
-# bodycast on two hosts. Build once per host:   bash docker/base-image.sh && docker-compose build
+# bodycast on two hosts. Build once per host:   bash docker/base-image.sh && docker build -t bodycast:latest .
 #   sender host:    docker-compose --profile sender up
 #   receiver host:  BODYCAST_SENDER_HOST=<sender address> docker-compose --profile receiver up
 #   one host (demo): docker-compose --profile sender --profile receiver up

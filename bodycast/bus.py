@@ -14,6 +14,10 @@ Frames of every message: ``[topic, transport, body, *buffers]`` where ``transpor
 * ``latest_only`` subscriptions drain the socket on each poll and keep only the newest message
   (older ones counted as ``superseded``), for consumers slower than the topic's rate.
 * Invalid input is dropped with a counted, rate-limited logged reason (:mod:`bodycast.drops`).
+* A frame over ``ZMQ_MAXMSGSIZE`` makes libzmq close that connection for good (a protocol error
+  is never retried). Each SUB socket has a monitor: a disconnect not followed by libzmq's own
+  reconnect attempt within ``RECONNECT_GRACE_S`` is counted as a ``too_large`` drop and the bus
+  connects again (an explicit disconnect only once the session is gone: safe for libzmq).
 """
 from __future__ import annotations
 
@@ -25,12 +29,14 @@ from typing import Callable
 
 import msgpack
 import zmq
+import zmq.utils.monitor
 
 from . import codec, registry
 from .drops import DropCounter
 from .schema import Invalid
 
 log = logging.getLogger("bodycast.bus")
+RECONNECT_GRACE_S = 0.05
 SocketHook = Callable[[zmq.Socket, str], None]  # (socket, "pub" | "sub") -> None, e.g. CURVE set-up
 
 
@@ -45,6 +51,7 @@ class TopicStats:
     latency_ms: deque = field(default_factory=lambda: deque(maxlen=2048))  # recv wall - pub wall (last hop)
     source_latency_ms: deque = field(default_factory=lambda: deque(maxlen=2048))  # recv wall - header stamp
     _last_tseq: int = -1
+    _last_wall: int = 0  # pub_wall_ns of the message with _last_tseq
 
 
 def default_hwm(topic: registry.Topic) -> int:
@@ -133,7 +140,30 @@ class Subscription:
         self.sock.setsockopt(zmq.SUBSCRIBE, topic.encode())
         self.endpoint = endpoint or registry.connect_endpoint(self.topic)
         self.sock.connect(self.endpoint)
+        self.monitor = self.sock.get_monitor_socket(zmq.EVENT_DISCONNECTED | zmq.EVENT_CONNECT_RETRIED)
+        self.lost_at = 0.0
         self.stats = bus.stats.setdefault(topic, TopicStats())
+
+    def check_connection(self) -> None:
+        """Read monitor events. A disconnect that libzmq does not follow with a reconnect attempt
+        was a protocol error (a frame over ZMQ_MAXMSGSIZE): the session is gone for good."""
+        while True:
+            try:
+                ev = zmq.utils.monitor.parse_monitor_message(self.monitor.recv_multipart(zmq.NOBLOCK))
+            except zmq.Again:
+                break
+            if ev["event"] == zmq.EVENT_DISCONNECTED:
+                self.lost_at = time.monotonic()
+            elif ev["event"] == zmq.EVENT_CONNECT_RETRIED:
+                self.lost_at = 0.0  # an ordinary disconnect: libzmq reconnects by itself
+
+    def reconnect_if_dead(self, now: float) -> None:
+        if self.lost_at and now - self.lost_at >= RECONNECT_GRACE_S:
+            self.lost_at = 0.0
+            self.bus.drops.drop(self.name, "too_large", "a frame over ZMQ_MAXMSGSIZE (or another protocol error) "
+                                "closed the connection; reconnected")
+            self.sock.disconnect(self.endpoint)
+            self.sock.connect(self.endpoint)
 
     def read(self) -> list[codec.Message]:
         """Non-blocking: everything waiting on the socket, decoded and validated."""
@@ -170,14 +200,17 @@ class Subscription:
                 tseq, mono, wall = int(tseq), int(mono), int(wall)
             except Exception as e:
                 raise Invalid("bad_transport", str(e)) from None
-            if tseq == st._last_tseq:
-                st.duplicates += 1  # latched re-send we already have
+            if tseq == st._last_tseq or (tseq < st._last_tseq and wall <= st._last_wall):
+                # a latched re-send we already have, or the late copy of a message that also came
+                # over a faster path (redundant connections; a restarted publisher stamps later)
+                st.duplicates += 1
                 st.messages -= 1
                 st.bytes -= nbytes
                 return None
             if st._last_tseq >= 0 and tseq > st._last_tseq + 1:
                 st.gaps += tseq - st._last_tseq - 1
             st._last_tseq = tseq
+            st._last_wall = wall
             msg = codec.decode([f.buffer for f in frames[2:]], topic=self.name, validate=self.validate)
             if msg.header["schema"] != self.topic.schema:
                 raise Invalid("wrong_schema", f"{msg.header['schema']} on a {self.topic.schema} topic")
@@ -192,6 +225,8 @@ class Subscription:
         return msg
 
     def close(self):
+        self.sock.disable_monitor()
+        self.monitor.close()
         self.sock.close()
 
 
@@ -224,16 +259,23 @@ class Bus:
         s = Subscription(self, topic, **kw)
         self.subs[topic] = s
         self._poller.register(s.sock, zmq.POLLIN)
+        self._poller.register(s.monitor, zmq.POLLIN)
         return s
 
     def poll(self, timeout_ms: float = 100) -> list[codec.Message]:
         """Wait up to ``timeout_ms`` for input; service latched publishers; return messages."""
         out: list[codec.Message] = []
+        if any(s.lost_at for s in self.subs.values()):
+            timeout_ms = min(timeout_ms, RECONNECT_GRACE_S * 1000)
         ready = dict(self._poller.poll(timeout_ms))
         for p in self.pubs.values():
             if p.sock in ready:
                 p.service()
         for s in self.subs.values():
+            if s.monitor in ready:
+                s.check_connection()
+            if s.lost_at:
+                s.reconnect_if_dead(time.monotonic())
             if s.sock in ready:
                 out.extend(s.read())
         for sock, fn in self._handlers.items():

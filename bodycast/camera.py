@@ -3,7 +3,7 @@
 Camera space: +X sensor's left, +Y up, +Z forward (metres). Images are mirrored as the Kinect
 gives them, so pixel (u, v) of point (X, Y, Z) is ``u = cx + fx*X/Z``, ``v = cy - fy*Y/Z``
 (u right, v down, pixel centres at integers). This equals OpenCV's pinhole model applied to
-(X, -Y, Z) — which is how distortion is applied (:meth:`Intrinsics.to_cv`).
+(X, -Y, Z) — the frame in which OpenCV distortion coefficients apply (after un-mirroring u).
 """
 from __future__ import annotations
 
@@ -14,10 +14,12 @@ import numpy as np
 AXES = "kinect: +X sensor left, +Y up, +Z forward, metres; u = cx + fx*X/Z, v = cy - fy*Y/Z"
 
 # Kinect v2 nominal intrinsics (depth 512x424 ~365 px, colour 1920x1080 ~1060 px) and the
-# ~52 mm baseline between the IR and colour cameras (colour camera to the sensor's right, -X).
+# ~52 mm baseline between the IR and colour cameras. t is the translation in p_color = R p + t
+# (the colour camera sits at -t in depth space); the sign is the one that best reproduces the
+# colour-pixel positions stored in the real kinectron recording (11 px median vs 61 px flipped).
 KINECT2_DEPTH = dict(width_px=512, height_px=424, fx_px=365.5, fy_px=365.5, cx_px=257.0, cy_px=208.0)
 KINECT2_COLOR = dict(width_px=1920, height_px=1080, fx_px=1060.7, fy_px=1060.7, cx_px=959.5, cy_px=539.5)
-KINECT2_DEPTH_TO_COLOR_T_M = (-0.052, 0.0, 0.0)
+KINECT2_DEPTH_TO_COLOR_T_M = (0.052, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

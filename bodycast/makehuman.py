@@ -157,10 +157,9 @@ def _assign_materials(v: np.ndarray, joints: np.ndarray, weights: np.ndarray, na
         arm = (np.char.startswith(dom, "lowerarm") | np.char.startswith(dom, "wrist") | np.char.startswith(dom, "finger")
                | np.char.startswith(dom, "metacarpal")) & (np.sign(v[:, 0]) == s)
         mat[arm & (t > -0.02)] = MATERIALS.index("skin")
-    # hair: the top and back of the skull
-    crown = heads["head"] + np.array([0, 0.0, 0.0])
-    hair = (y > head_y + 0.07) & ((z < crown[2] + 0.05) | (y > head_y + 0.16))
-    hair |= (y > head_y + 0.0) & (z < crown[2] - 0.04)
+    # hair: the top and back of the skull, down to the nape (short hair)
+    hz = heads["head"][2]
+    hair = (y > head_y + 0.09) | ((z < hz + 0.015) & (y > head_y - 0.015)) | ((y > head_y + 0.06) & (z < hz + 0.085))
     mat[hair & (y > neck_y)] = MATERIALS.index("hair")
     return mat
 

@@ -17,7 +17,7 @@ from typing import Iterator
 
 import msgpack
 from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel
 from mcap.writer import CompressionType, Writer as _McapWriter
 
 from . import registry

@@ -16,7 +16,8 @@ Frames are derived from joint positions, as the thesis did where orientations ar
     transport is only singular for a limb pointing into the body;
   - upper arm and thigh: the elbow / knee hinge axis (plane of the three joints), blended in by
     how bent the joint is (no cue when straight, full at >= 50 degrees);
-  - hand and forearm: the thumb's side of the hand axis (full twist on the hand, half on the forearm);
+  (the thumbs are not used: on the real recording they added up to 80 degrees of frame-to-frame
+  forearm roll noise);
 * Kinect joint orientations, when ``has_orientation``: the Kinect SDK stores at joint ``c`` the
   rotation of the bone ending at ``c`` (its +Y axis is exactly parent -> c; measured on the real
   recording), i.e. the rotation of our bone ``j = parent(c)``. Its roll is used only where it is
@@ -33,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .skeleton import INDEX, LEAVES, N_JOINTS, PARENTS
+from .skeleton import INDEX, LEAVES, N_JOINTS, PARENTS, TOPO_ORDER
 
 #: (25,) primary child of each joint: the bone starting at j ends there (leaves: -1).
 CHILD = np.full(N_JOINTS, -1, np.int64)
@@ -59,11 +60,9 @@ KINECT_TWIST_OFFSET_DEG[[0, 1, 20, 4, 5, 6, 8, 9, 10, 12, 13, 16, 17]] = (-2, -2
 #: SDK's forearm roll scatters 37-43 degrees median around it on the real recording).
 KINECT_ROLL_WEIGHT = np.zeros(N_JOINTS)
 KINECT_ROLL_WEIGHT[[0, 1, 20]] = 1.0
-KINECT_ROLL_WEIGHT[[4, 8, 12, 16, 6, 10]] = 0.5
+KINECT_ROLL_WEIGHT[[4, 8, 12, 16, 6, 10]] = 0.5  # order matters: see _KINECT_A / _KINECT_B
 
 EPS = 1e-9
-#: bone j -> j and the limb bones below it (a roll of j carries down the transported chain).
-_REST_OF_CHAIN = {ch[k]: ch[k:] for ch in (*_ARMS, *_LEGS) for k in range(len(ch))}
 
 
 # ---------------------------------------------------------------- small rotation helpers (batched)
@@ -76,28 +75,45 @@ def _frame(y: np.ndarray, lat: np.ndarray) -> np.ndarray:
     """Unit +Y (..., 3) and a lateral reference (..., 3) -> (..., 3, 3) rotation, columns X, Y, Z."""
     x = lat - np.sum(lat * y, -1, keepdims=True) * y
     x, _ = _norm(x)
-    z = np.cross(x, y)
+    z = _cross(x, y)
     return np.stack([x, y, z], -1)
 
 
 def _axis_angle(axis: np.ndarray, ang: np.ndarray) -> np.ndarray:
     """Unit axis (..., 3), angle (...) radians -> (..., 3, 3) rotation (Rodrigues)."""
-    x, y, z = np.moveaxis(axis, -1, 0)
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
     c, s = np.cos(ang), np.sin(ang)
     C = 1 - c
-    return np.stack([np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
-                     np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
-                     np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1)], -2)
+    out = np.empty((*np.shape(c), 3, 3))
+    out[..., 0, 0] = c + x * x * C
+    out[..., 0, 1] = x * y * C - z * s
+    out[..., 0, 2] = x * z * C + y * s
+    out[..., 1, 0] = y * x * C + z * s
+    out[..., 1, 1] = c + y * y * C
+    out[..., 1, 2] = y * z * C - x * s
+    out[..., 2, 0] = z * x * C - y * s
+    out[..., 2, 1] = z * y * C + x * s
+    out[..., 2, 2] = c + z * z * C
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3) x (..., 3) (np.cross without its per-call overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Minimal rotation (..., 3, 3) taking unit vector a to unit vector b (antiparallel: about a
     deterministic perpendicular axis)."""
-    v = np.cross(a, b)
+    v = _cross(a, b)
     c = np.sum(a * b, -1)
     s = np.linalg.norm(v, axis=-1)
     # perpendicular fallback axis for a ~ -b
-    alt = np.cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]))
+    alt = _cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]))
     axis = np.where((s > 1e-9)[..., None], v, alt)
     axis, _ = _norm(axis)
     return _axis_angle(axis, np.arctan2(s, c))
@@ -107,7 +123,7 @@ def _twist_angle(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Signed angle (...) about unit axis y from a to b (both projected perpendicular to y)."""
     a = a - np.sum(a * y, -1, keepdims=True) * y
     b = b - np.sum(b * y, -1, keepdims=True) * y
-    return np.arctan2(np.sum(np.cross(a, b) * y, -1), np.sum(a * b, -1))
+    return np.arctan2(np.sum(_cross(a, b) * y, -1), np.sum(a * b, -1))
 
 
 def _wrap(a):
@@ -139,6 +155,33 @@ def mat_to_quat(R: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- bone frames
+_L0, _L1, _L2, _L3 = (np.array(lv) for lv in ((4, 8, 12, 16), (5, 9, 13, 17), (6, 10, 14, 18), (7, 11)))
+_TORSO = np.array([0, 1, 20, 2])
+_HAS_CHILD = np.flatnonzero(CHILD >= 0)
+_HINGE_SIGN = np.array([1.0, 1.0, -1.0, -1.0])  # elbows flex forward, knees backward
+_KINECT_A = np.array([0, 1, 20, 4, 8, 12, 16])  # first pass (torso, limb roots), then the hands
+_KINECT_B = np.array([6, 10])
+_LEAVES = np.array(LEAVES)
+_LINE_A = np.array([INDEX["HipLeft"], INDEX["ShoulderLeft"]])
+_LINE_B = np.array([INDEX["HipRight"], INDEX["ShoulderRight"]])
+_LEAF_PARENTS = PARENTS[_LEAVES].astype(np.int64)
+
+
+def _chain_add(tw, theta):
+    """tw (..., 25) += a per-limb roll theta (..., 4) on every bone of each limb (transport is
+    twist-equivariant, so a roll of a limb root carries unchanged to every bone below it)."""
+    for lv in (_L0, _L1, _L2):
+        tw[..., lv] += theta
+    tw[..., _L3] += theta[..., :2]
+
+
+def _rolled_x(R, idx, t):
+    """X axes (..., len(idx), 3) of frames R[..., idx] after a roll t about their own +Y."""
+    F = R[..., idx, :, :]
+    c, s = np.cos(t)[..., None], np.sin(t)[..., None]
+    return c * F[..., 0] - s * F[..., 2]
+
+
 def bone_matrices(position_m: np.ndarray, orientation_xyzw: np.ndarray | None = None,
                   has_orientation: bool = False, rest: np.ndarray | None = None) -> np.ndarray:
     """Bone frames as rotation matrices.
@@ -151,90 +194,65 @@ def bone_matrices(position_m: np.ndarray, orientation_xyzw: np.ndarray | None = 
     P = np.asarray(position_m, np.float64)
     batch = P.shape[:-2]
     R = np.zeros((*batch, N_JOINTS, 3, 3))
-
-    def d(a, b):  # unit direction a -> b, and length
-        return _norm(P[..., b, :] - P[..., a, :])
-
-    hip, _ = d(_I["HipRight"], _I["HipLeft"])  # person's left
-    sho, _ = d(_I["ShoulderRight"], _I["ShoulderLeft"])
+    Y = np.zeros((*batch, N_JOINTS, 3))
+    Y[..., _HAS_CHILD, :], length = _norm(P[..., CHILD[_HAS_CHILD], :] - P[..., _HAS_CHILD, :])
+    lines, _ = _norm(P[..., _LINE_A, :] - P[..., _LINE_B, :])  # hip line, shoulder line: to the left
+    hip, sho = lines[..., 0, :], lines[..., 1, :]
     mid, _ = _norm(hip + sho)
-    y = {}
-    length = {}
-    for j in range(N_JOINTS):
-        if CHILD[j] >= 0:
-            y[j], length[j] = d(j, CHILD[j])
-    # ---- torso
-    R[..., 0, :, :] = _frame(y[0], hip)
-    R[..., 1, :, :] = _frame(y[1], mid)
-    R[..., 20, :, :] = _frame(y[20], sho)
-    R[..., 2, :, :] = _frame(y[2], sho)
-    # ---- limbs: reference frames pointing sideways (arms) / down (legs), then parallel transport
+    # ---- torso: +Y up the bone, +X towards the hip / shoulder line's left end, +Z forward
+    R[..., _TORSO, :, :] = _frame(Y[..., _TORSO, :], np.stack([hip, mid, sho, sho], -2))
+    # ---- limbs: reference frames pointing the limb sideways (arms) / down (legs), then transport
     S, B = R[..., 20, :, :], R[..., 0, :, :]
-    Xs, Ys, Zs = S[..., 0], S[..., 1], S[..., 2]
-    Xb, Yb, Zb = B[..., 0], B[..., 1], B[..., 2]
-    ref = {_ARMS[0][0]: np.stack([-Ys, Xs, Zs], -1), _ARMS[1][0]: np.stack([Ys, -Xs, Zs], -1),
-           _LEGS[0][0]: np.stack([-Xb, -Yb, Zb], -1), _LEGS[1][0]: np.stack([-Xb, -Yb, Zb], -1)}
-    for chain in (*_ARMS, *_LEGS):
-        parent = ref[chain[0]]
-        for j in chain:
-            R[..., j, :, :] = _swing(parent[..., 1], y[j]) @ parent
-            parent = R[..., j, :, :]
-    # ---- hinge cue for upper arms and thighs (rotate the whole chain: transport is twist-equivariant)
-    for chain, sign in ((_ARMS[0], 1.0), (_ARMS[1], 1.0), (_LEGS[0], -1.0), (_LEGS[1], -1.0)):
-        up, lo = chain[0], chain[1]
-        h = np.cross(y[up], y[lo])
-        bend = np.arctan2(np.linalg.norm(h, axis=-1), np.sum(y[up] * y[lo], -1))
-        w = _smooth(np.degrees(bend), 20.0, 50.0)
-        theta = _twist_angle(y[up], sign * R[..., up, :, 0], h)
-        w = w * _smooth(np.degrees(np.abs(theta)), 150.0, 100.0)  # hyperextension / implausible roll
-        _twist_chain(R, y, chain, w * theta)
-    # ---- thumb cue for the hands (full on wrist->hand and hand->tip, half on the forearm)
-    for chain, thumb in ((_ARMS[0], _I["ThumbLeft"]), (_ARMS[1], _I["ThumbRight"])):
-        wr = chain[2]
-        t = P[..., thumb, :] - P[..., wr, :]
-        perp = t - np.sum(t * y[wr], -1, keepdims=True) * y[wr]
-        w = _smooth(np.linalg.norm(perp, axis=-1), 0.01, 0.03)
-        theta = _twist_angle(y[wr], R[..., wr, :, 2], perp)
-        theta = w * _smooth(np.degrees(np.abs(theta)), 150.0, 100.0) * theta  # beyond pro/supination
-        _twist_chain(R, y, chain[1:2], 0.5 * theta, whole=False)
-        _twist_chain(R, y, chain[2:], theta)
+    ref = np.stack([np.stack([-S[..., 1], S[..., 0], S[..., 2]], -1), np.stack([S[..., 1], -S[..., 0], S[..., 2]], -1),
+                    np.stack([-B[..., 0], -B[..., 1], B[..., 2]], -1), np.stack([-B[..., 0], -B[..., 1], B[..., 2]], -1)], -3)
+    parent = ref
+    for lv in (_L0, _L1, _L2, _L3):
+        parent = parent[..., :len(lv), :, :]
+        R[..., lv, :, :] = _swing(parent[..., :, 1], Y[..., lv, :]) @ parent
+        parent = R[..., lv, :, :]
+    # rolls about each bone's own +Y are accumulated here and applied once at the end
+    tw = np.zeros((*batch, N_JOINTS))
+    # ---- hinge cue: the elbow / knee plane gives the upper arm's / thigh's roll when bent
+    yu, yl = Y[..., _L0, :], Y[..., _L1, :]
+    h = _cross(yu, yl)
+    bend = np.degrees(np.arctan2(np.linalg.norm(h, axis=-1), np.sum(yu * yl, -1)))
+    theta = _twist_angle(yu, _HINGE_SIGN[:, None] * R[..., _L0, :, :][..., 0], h)
+    w = _smooth(bend, 20.0, 50.0) * _smooth(np.degrees(np.abs(theta)), 150.0, 100.0)  # not hyperextension
+    _chain_add(tw, w * theta)
     # ---- Kinect roll where trustworthy
     if has_orientation and orientation_xyzw is not None:
         Q = np.asarray(orientation_xyzw, np.float64)
         qn = np.linalg.norm(Q, axis=-1)
-        K = quat_to_mat(np.where((qn > EPS)[..., None], Q, [0, 0, 0, 1.0]))
-        for j in (0, 1, 20, *_ARMS[0][:3], *_ARMS[1][:3], *_LEGS[0][:2], *_LEGS[1][:2]):
-            c = CHILD[j]
-            if KINECT_ROLL_WEIGHT[j] == 0 or c in LEAVES:
-                continue
-            ky = K[..., c, :, 1]
-            dev = np.degrees(np.arccos(np.clip(np.sum(ky * y[j], -1), -1, 1)))
-            unit = _smooth(np.abs(qn[..., c] - 1.0), 0.1, 0.02)
-            theta = _wrap(_twist_angle(y[j], R[..., j, :, 0], K[..., c, :, 0]) - np.radians(KINECT_TWIST_OFFSET_DEG[j]))
-            w = KINECT_ROLL_WEIGHT[j] * unit * _smooth(dev, 35.0, 20.0) * _smooth(np.degrees(np.abs(theta)), 100.0, 60.0)
-            _twist_chain(R, y, _REST_OF_CHAIN.get(j, (j,)), w * theta)
-    # ---- degenerate bones keep their bind rotation relative to the parent
-    if rest is not None:
+        for js in (_KINECT_A, _KINECT_B):
+            c = CHILD[js]
+            K = quat_to_mat(np.where((qn[..., c] > EPS)[..., None], Q[..., c, :], [0, 0, 0, 1.0]))
+            yj = Y[..., js, :]
+            dev = np.degrees(np.arccos(np.clip(np.sum(K[..., 1] * yj, -1), -1, 1)))
+            theta = _wrap(_twist_angle(yj, _rolled_x(R, js, tw[..., js]), K[..., 0])
+                          - np.radians(KINECT_TWIST_OFFSET_DEG[js]))
+            w = (KINECT_ROLL_WEIGHT[js] * _smooth(np.abs(qn[..., c] - 1.0), 0.1, 0.02) * _smooth(dev, 35.0, 20.0)
+                 * _smooth(np.degrees(np.abs(theta)), 100.0, 60.0)) * theta
+            if js is _KINECT_A:
+                tw[..., js[:3]] += w[..., :3]
+                _chain_add(tw, w[..., 3:])
+            else:
+                tw[..., _L2[:2]] += w
+                tw[..., _L3] += w
+    R[..., _HAS_CHILD, :, :] = _axis_angle(Y[..., _HAS_CHILD, :], tw[..., _HAS_CHILD]) @ R[..., _HAS_CHILD, :, :]
+    # ---- degenerate bones keep their bind rotation relative to the parent (parents first)
+    bad = length < 1e-3
+    if rest is not None and np.any(bad):
         Rr = quat_to_mat(np.asarray(rest, np.float64))
-        for j in range(N_JOINTS):
-            if CHILD[j] >= 0 and PARENTS[j] >= 0:
-                bad = length[j] < 1e-3
-                if np.any(bad):
-                    p = int(PARENTS[j])
-                    alt = R[..., p, :, :] @ Rr[p].T @ Rr[j]
-                    R[..., j, :, :] = np.where(bad[..., None, None], alt, R[..., j, :, :])
+        anybad = np.any(bad.reshape(-1, len(_HAS_CHILD)), 0)
+        for j in TOPO_ORDER:
+            k = np.searchsorted(_HAS_CHILD, j)
+            if PARENTS[j] >= 0 and CHILD[j] >= 0 and anybad[k]:
+                p = int(PARENTS[j])
+                alt = R[..., p, :, :] @ Rr[p].T @ Rr[j]
+                R[..., j, :, :] = np.where(bad[..., k, None, None], alt, R[..., j, :, :])
     # ---- leaves: parent's rotation
-    for j in LEAVES:
-        R[..., j, :, :] = R[..., int(PARENTS[j]), :, :]
+    R[..., _LEAVES, :, :] = R[..., _LEAF_PARENTS, :, :]
     return R
-
-
-def _twist_chain(R, y, chain, theta, whole=True):
-    """Rotate the frames of ``chain`` about their own +Y by theta (...) radians, in place.
-    A twist of a bone's frame carries to the transported frames below it (twist-equivariance),
-    so ``whole`` rotates every bone in the chain by the same angle."""
-    for j in (chain if whole else chain[:1]):
-        R[..., j, :, :] = _axis_angle(y[j], theta) @ R[..., j, :, :]
 
 
 def bone_rotations(position_m: np.ndarray, orientation_xyzw: np.ndarray | None = None,

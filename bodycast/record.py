@@ -14,6 +14,7 @@ import time
 import zmq
 
 from . import config, mcapio, registry
+from .bus import default_hwm
 from .service import Runtime
 
 DESCRIPTION = __doc__
@@ -29,9 +30,13 @@ def add_arguments(p):
     config.add_flags(p, config.COMMON)
 
 
-def summary(per_topic: dict, elapsed_s: float) -> str:
-    """One line: messages and payload bytes (as ``bodycast info`` counts them), per topic."""
-    parts = ", ".join(f"{t} {n} msgs {b} B" for t, (n, b) in sorted(per_topic.items())) or "no messages"
+def summary(per_topic: dict, elapsed_s: float, bus=None) -> str:
+    """One line: messages and payload bytes (as ``bodycast info`` counts them) per topic, and
+    messages lost before they reached the recorder (transport sequence gaps), if any."""
+    def gaps(t):
+        g = bus.stats[t].gaps if bus is not None and t in bus.stats else 0
+        return f" ({g} lost in transit)" if g else ""
+    parts = ", ".join(f"{t} {n} msgs {b} B{gaps(t)}" for t, (n, b) in sorted(per_topic.items())) or "no messages"
     n = sum(v[0] for v in per_topic.values())
     b = sum(v[1] for v in per_topic.values())
     return f"record: {n} messages, {b} bytes in {elapsed_s:.1f} s ({parts})"
@@ -58,8 +63,8 @@ def run(args) -> int:
         return 2
     per_topic: dict[str, tuple[int, int]] = {}
     rt.status_fn = lambda: {"output": args.output, "messages": w.messages, "bytes": w.bytes}
-    for t in topics:
-        rt.bus.subscribe(t)
+    for t in topics:  # a queue of >= 1 s: completeness matters more than latency here
+        rt.bus.subscribe(t, hwm=max(default_hwm(reg.topic(t)), int(reg.topic(t).rate_hz)))
     start = time.monotonic()
     next_progress = start + PROGRESS_S
     try:
@@ -74,10 +79,11 @@ def run(args) -> int:
                 per_topic[m.topic] = (n + 1, b + sum(memoryview(p).nbytes for p in m.parts))
             w.tick()
             if now >= next_progress:
-                print(summary(per_topic, now - start), file=sys.stderr, flush=True)
+                print(summary(per_topic, now - start, rt.bus), file=sys.stderr, flush=True)
                 next_progress = now + PROGRESS_S
+        line = summary(per_topic, time.monotonic() - start, rt.bus)
     finally:
         w.close()
         rt.close()
-    print(summary(per_topic, time.monotonic() - start) + f" -> {args.output}", file=sys.stderr, flush=True)
+    print(line + f" -> {args.output}", file=sys.stderr, flush=True)
     return 0

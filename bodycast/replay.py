@@ -10,13 +10,20 @@ before a message is due, then the last stretch is spun.
   message (PUB/SUB drops what is sent before a subscriber is connected).
 * ``--start S`` skips the first S seconds, but first sends the latest message of each latched
   topic recorded before S (calibration, body model), so late-start consumers still get them.
+* ``--wait-subscribers N``: after the settle wait, also wait until every replayed topic has at
+  least N subscribers (deterministic start for scripts and tests; ``bodycast health replay``
+  shows the counts).
 * ``--loop`` repeats the recording (timing restarts each pass; header stamps are unchanged).
 * ``--paused`` starts paused. SIGUSR1 toggles pause/resume (``kill -USR1 PID``); on a terminal,
   Enter resumes too. While paused, latched topics keep being served.
 * ``--rate 0`` sends as fast as possible (high-water marks may then drop large frames).
+* ``--realtime`` runs the replay under SCHED_FIFO (needs root or CAP_SYS_NICE; falls back with
+  a warning). On a machine whose CPUs are busy, an ordinary process can wake up several ms
+  late; a real-time one wakes within microseconds. The final line reports send lateness.
 """
 from __future__ import annotations
 
+import collections
 import os
 import select
 import signal
@@ -41,6 +48,9 @@ def add_arguments(p):
     p.add_argument("--topics", nargs="+", metavar="T", help="replay only these topics")
     p.add_argument("--paused", action="store_true", help="start paused; SIGUSR1 or Enter (on a tty) resumes")
     p.add_argument("--settle", type=float, default=0.5, metavar="S", help="seconds to let subscribers connect first")
+    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+                   help="then wait until every topic has N subscribers")
+    p.add_argument("--realtime", action="store_true", help="SCHED_FIFO scheduling for precise timing on a busy machine")
     p.add_argument("--hold", type=float, default=0.0, metavar="S", help="keep serving latched topics S seconds after the end")
     config.add_flags(p, config.COMMON)
 
@@ -78,21 +88,36 @@ class Clock:
         self.origin += time.monotonic() - t
         print("replay: resumed", file=sys.stderr, flush=True)
 
-    def wait(self, t_rec_s: float) -> None:
-        """Return when recording time ``t_rec_s`` (seconds since the replay origin) is due."""
+    def wait(self, t_rec_s: float) -> float:
+        """Return when recording time ``t_rec_s`` (seconds since the replay origin) is due;
+        returns how late that is (seconds)."""
         if self.rate <= 0:
             self.rt.bus.poll(0)
             self.hold_while_paused()
-            return
+            return 0.0
         while self.rt.running:
             self.hold_while_paused()
             left = self.origin + t_rec_s / self.rate - time.monotonic()
             if left <= SPIN_S:
                 break
             self.rt.bus.poll(min(left - SPIN_S, 0.05) * 1000)
+        else:
+            return 0.0  # stopping: no spin
         deadline = self.origin + t_rec_s / self.rate
-        while time.monotonic() < deadline:
+        while (now := time.monotonic()) < deadline:
             pass
+        return now - deadline
+
+
+def go_realtime(priority: int = 10) -> bool:
+    """Switch this thread (and threads it starts later, e.g. libzmq's I/O thread) to SCHED_FIFO;
+    False (with a warning) where that is not permitted."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (AttributeError, OSError) as e:
+        print(f"replay: --realtime not available ({e}); timing may suffer on a busy machine", file=sys.stderr)
+        return False
 
 
 def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict) -> mcapio.ReadResult:
@@ -123,9 +148,10 @@ def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict) 
             held.clear()
             base = rec.log_time_ns
             clock.reset()
-        clock.wait((rec.log_time_ns - base) / 1e9)
+        late = clock.wait((rec.log_time_ns - base) / 1e9)
         send(rec)
         stats["timed"] += 1
+        stats["late_ms"].append(late * 1e3)
         if time.monotonic() >= next_progress:
             print(f"replay: {stats['sent']} messages sent, at {(rec.log_time_ns - t_first) / 1e9:.1f} s of the file",
                   file=sys.stderr, flush=True)
@@ -151,20 +177,26 @@ def run(args) -> int:
     if not topics:
         print(f"bodycast replay: nothing to replay in {args.file}", file=sys.stderr)
         return 2
+    if args.realtime:  # before the first socket: libzmq's I/O thread inherits the policy
+        go_realtime()
     try:
         rt = Runtime("replay", cfg)
     except zmq.ZMQError as e:
         print(f"bodycast replay: health endpoint: {e}", file=sys.stderr)
         return 2
-    stats = {"sent": 0, "bytes": 0, "passes": 0, "timed": 0}
-    rt.status_fn = lambda: {"file": args.file, **stats}
+    stats = {"sent": 0, "bytes": 0, "passes": 0, "timed": 0, "late_ms": collections.deque(maxlen=100_000)}
+    pubs: dict = {}
+    rt.status_fn = lambda: {"file": args.file, **{k: v for k, v in stats.items() if k != "late_ms"},
+                            "subscribers": {t: p.subscribers for t, p in pubs.items()}}
     clock = Clock(rt, args.rate, paused=args.paused)
     prev_usr1 = signal.signal(signal.SIGUSR1, clock.toggle)
     try:
-        pubs = {t: rt.bus.publisher(t) for t in topics}
+        pubs.update({t: rt.bus.publisher(t) for t in topics})
         end = time.monotonic() + args.settle
         while rt.running and (left := end - time.monotonic()) > 0:
             rt.bus.poll(left * 1000)
+        while rt.running and min(p.subscribers for p in pubs.values()) < args.wait_subscribers:
+            rt.bus.poll(20)
         while rt.running:
             timed = stats["timed"]
             res = play_once(args.file, pubs, clock, args.start, stats)
@@ -183,6 +215,8 @@ def run(args) -> int:
     finally:
         signal.signal(signal.SIGUSR1, prev_usr1)
         rt.close()
-    print(f"replay: {stats['sent']} messages, {stats['bytes']} bytes, {stats['passes']} pass(es) of {args.file}",
-          file=sys.stderr, flush=True)
+    late = sorted(stats["late_ms"]) or [0.0]
+    print(f"replay: {stats['sent']} messages, {stats['bytes']} bytes, {stats['passes']} pass(es) of {args.file}; "
+          f"send lateness p50 {late[len(late) // 2]:.3f} ms, p99 {late[int(len(late) * 0.99)]:.3f} ms, "
+          f"max {late[-1]:.3f} ms", file=sys.stderr, flush=True)
     return 0

@@ -132,3 +132,24 @@ def sleep_until(t_mono: float, bus=None) -> None:
     while time.monotonic() < t_mono:
         pass
 
+
+
+def wait_healthy(service: str, offset: int, timeout_s: float = 15.0) -> dict:
+    """Wait until ``service`` (a subprocess at ``offset``) answers its health endpoint: it is up."""
+    import json
+
+    import zmq
+    port = int(registry.load().services[service]["health_port"]) + offset
+    ctx = zmq.Context.instance()
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        s = ctx.socket(zmq.REQ)
+        s.setsockopt(zmq.LINGER, 0)
+        s.connect(f"tcp://127.0.0.1:{port}")
+        s.send(b"health")
+        ok = s.poll(300)
+        reply = json.loads(s.recv()) if ok else None
+        s.close()
+        if reply:
+            return reply
+    raise TimeoutError(f"{service} not healthy after {timeout_s} s")

@@ -1,14 +1,114 @@
-"""bodycast streamer: entry point (reads config, wires the bus, loops). Work lives in sibling modules."""
+"""bodycast streamer: entry point (reads config, wires the bus, loops). Work lives in sibling modules.
+
+Subscribes scan.body (latched) and sensor.bodies; publishes net.scan (latched, bodycast.scancodec)
+and net.skeleton (bodycast.skelcodec), each on its own socket and TCP connection. With CURVE keys
+configured every net.* publisher is a CURVE server that only allow-listed receivers can join
+(refusals are logged); without keys it binds to loopback only unless BODYCAST_BIND says otherwise.
+"""
 from __future__ import annotations
 
-from bodycast.config import COMMON, add_flags, load
+import logging
+import os
 
-SETTINGS = [*COMMON]
+import zmq
+
+from bodycast import keys, scancodec, skelcodec
+from bodycast.bus import Bus
+from bodycast.config import COMMON, Setting, add_flags, load
+from bodycast.log import event
+from bodycast.service import Runtime
+
+from .stream import ScanWorker, SkeletonStream
+
+SETTINGS = [
+    *COMMON,
+    Setting("curve_secret", "", "streamer's CURVE key pair: a .key_secret file or a Z85 secret key; empty = no encryption"),
+    Setting("curve_allow", "", "receivers allowed with CURVE: a folder of .key files or comma-separated Z85 public keys"),
+    Setting("keyframe_interval", 30, "skeleton frames between keyframes (a receiver resyncs within this many)", int),
+    Setting("position_step_mm", 2.0, "skeleton position lattice, mm (max error = step * 0.87)", float),
+    Setting("rotation_step_deg", 1.0, "skeleton rotation-vector lattice, degrees (max error = step * 0.87)", float),
+    Setting("texture_quality", scancodec.DEFAULT_QUALITY, "JPEG/WebP quality of the scan texture (lowered when the scan exceeds scan_max_bytes)", int),
+    Setting("texture_format", "jpeg", "scan texture format on the wire: jpeg or webp"),
+    Setting("scan_max_bytes", scancodec.DEFAULT_MAX_BYTES, "largest net.scan payload, bytes", int),
+    Setting("skeleton_two_paths", True, "also bind net.skeleton on port + 50: receivers that connect both get each frame over two TCP connections (a loss on one no longer stalls the stream)", bool),
+    Setting("scan_sndbuf", 16384, "TCP send buffer of the net.scan socket, bytes: bounds how much scan data can queue ahead of skeleton frames on a slow link", int),
+]
 
 
 def add_arguments(p):
     add_flags(p, SETTINGS)
 
 
+def make_hook(cfg, ctx: zmq.Context, log):
+    """(bus hook, Allow or None): CURVE server on publishers when keys are configured, and the
+    net.scan send buffer. The hook applies socket options queued in ``hook.next_opts``."""
+    curve, allow = keys.from_config(cfg, ctx, "streamer", "server")
+
+    def hook(sock, kind):
+        if curve:
+            curve(sock, kind)
+        for opt, val in hook.next_opts.items():
+            sock.setsockopt(opt, val)
+        hook.next_opts = {}
+    hook.next_opts = {}
+    return hook, allow
+
+
 def run(args) -> int:
-    raise SystemExit("bodycast streamer: not built yet")
+    cfg = load(SETTINGS, args)
+    explicit_bind = getattr(args, "bind", None) is not None or "BODYCAST_BIND" in os.environ
+    if cfg.curve_secret and not explicit_bind:
+        cfg.bind = "0.0.0.0"
+    ctx = zmq.Context.instance()
+    hook, allow = make_hook(cfg, ctx, None)
+    bus = Bus("streamer", ctx=ctx, hook=hook)
+    stream = SkeletonStream(cfg.keyframe_interval, cfg.position_step_mm / 1000.0, cfg.rotation_step_deg)
+    worker = ScanWorker(quality=cfg.texture_quality, texture_format=cfg.texture_format, max_bytes=cfg.scan_max_bytes)
+
+    def status():
+        d = {**stream.status(), "scans_encoded": worker.encoded, "scan_encode_failures": worker.failed,
+             "last_scan_encode_s": worker.last_encode_s, "curve": bool(cfg.curve_secret)}
+        if allow is not None:
+            d["curve_refusals"] = sum(allow.refused.values())
+        return d
+
+    rt = Runtime("streamer", cfg, bus=bus, status=status)
+    log = rt.log
+    if cfg.curve_secret:
+        event(log, logging.INFO, "CURVE encryption on: only allow-listed receivers get net.* topics",
+              bind=cfg.bind, allowed_keys=len(allow.keys) if allow else 0)
+        if allow is not None and not allow.keys:
+            event(log, logging.WARNING, "CURVE allow-list is empty: every receiver will be refused")
+    elif cfg.bind in ("127.0.0.1", "localhost", "::1"):
+        event(log, logging.WARNING, "no CURVE keys: net.* topics are plaintext and bound to loopback only "
+              "(set BODYCAST_CURVE_SECRET and BODYCAST_CURVE_ALLOW to stream to other hosts, "
+              "or BODYCAST_BIND to bind elsewhere without encryption)", bind=cfg.bind)
+    else:
+        event(log, logging.WARNING, "no CURVE keys: net.* topics are plaintext on a non-loopback address",
+              bind=cfg.bind)
+    bus.subscribe("scan.body")
+    bus.subscribe("sensor.bodies")
+    hook.next_opts = {zmq.SNDBUF: cfg.scan_sndbuf}
+    pub_scan = bus.publisher("net.scan")
+    pub_skel = bus.publisher("net.skeleton")
+    if cfg.skeleton_two_paths:
+        event(log, logging.INFO, "net.skeleton on two paths", endpoints=[pub_skel.endpoint, skelcodec.bind_second_path(pub_skel)])
+    seq = 0
+    try:
+        while rt.running:
+            for m in bus.poll(10 if worker.busy else 100):
+                if m.topic == "sensor.bodies":
+                    stamp = m.header["stamp_ns"]
+                    for p in stream.payloads(m.fields, stamp):
+                        seq += 1
+                        pub_skel.publish({"payload": p}, seq=seq, stamp_ns=stamp)
+                elif m.topic == "scan.body":
+                    worker.submit(m.fields, m.nbytes)
+            for f in worker.ready():
+                pub_scan.publish(f, seq=f["scan_id"])
+                event(log, logging.INFO, "net.scan published", scan_id=f["scan_id"], bytes=len(f["payload"]))
+    finally:
+        worker.close()
+        rt.close()
+        keys.stop_authenticator(ctx)
+    return 0

@@ -106,6 +106,9 @@ class Rig:
     def local_rotations(self, pose: dict) -> np.ndarray:
         """pose {segment: rotvec} -> (B, 3, 3) per-bone local rotations (rest-aligned frames)."""
         R = np.tile(np.eye(3), (len(self.names), 1, 1))
+        for seg, rv in getattr(self.person, "rest_correction", {}).items():  # figure's rest -> MakeHuman rest
+            for b, share in self._seg_bones.get(seg, ()):
+                R[b] = _rotvec_to_mat(np.asarray(rv, np.float64) * share) @ R[b]
         for seg, rv in pose.items():
             for b, share in self._seg_bones.get(seg, ()):
                 R[b] = _rotvec_to_mat(np.asarray(rv, np.float64) * share) @ R[b]

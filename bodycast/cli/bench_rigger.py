@@ -1,0 +1,102 @@
+"""``bodycast bench rigger``: time to build the body model from a capture, and its fidelity.
+
+The capture is made by the real pipeline: the synthetic sensor's ``quick`` session (MakeHuman
+person, scanning pose) at the middle of its front and back phases, each frame turned into a view
+by the segmenter's ViewBuilder (the back one mirrored as the segmenter's capture does). The
+model is built ``--repeat`` times (first run included in ``runs_s``); fidelity is measured
+against the sensor's ground-truth mesh in the front frame.
+"""
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import sys
+import time
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=4)
+def synthetic_capture(imperfections: bool = False, seed: int = 0, session: str = "quick") -> tuple[dict, np.ndarray, np.ndarray]:
+    """(scan_capture field map, ground-truth vertices (N, 3) float32 metres in the front frame,
+    ground-truth faces (F, 3) int32) from the synthetic sensor and the segmenter's view builder."""
+    from services.segmenter.pairing import FrameSet
+    from services.segmenter.pipeline import Params, ViewBuilder, _as_back, _as_front
+    from services.sensor.synthetic import SyntheticSource
+
+    src = SyntheticSource(session=session, imperfections=imperfections, truth=True, seed=seed)
+    vb = ViewBuilder(src.calibration, Params())
+    views, truth = {}, None
+    for name, t0, t1, _facing in src.phases:
+        if name not in ("front", "back") or name in views:
+            continue
+        fr = src.frame_at(0.5 * (t0 + t1), truth_faces=True)
+        fs = FrameSet(seq=fr.seq, stamp_ns=fr.stamp_ns, bodies=fr.bodies, color_bgr=fr.color_bgr,
+                      depth_mm=fr.depth_mm, body_index=fr.body_index)
+        views[name] = vb.build(fs, fr.bodies[0]).view
+        if name == "front":
+            truth = fr.truth["vertices_m"]
+    cap = {"capture_id": 1, "mode": "auto", "front": _as_front(views["front"]), "back": _as_back(views["back"])}
+    return cap, np.asarray(truth, np.float32), np.asarray(src.faces, np.int32)
+
+
+def surface_error(V: np.ndarray, F: np.ndarray, gt_V: np.ndarray, gt_F: np.ndarray) -> dict:
+    """Distances (mm) from the model's vertices to the ground-truth surface and back."""
+    import open3d as o3d
+
+    def scene(v, f):
+        s = o3d.t.geometry.RaycastingScene()
+        s.add_triangles(o3d.core.Tensor(np.asarray(v, np.float32)), o3d.core.Tensor(np.asarray(f, np.uint32)))
+        return s
+
+    d = scene(gt_V, gt_F).compute_distance(o3d.core.Tensor(np.asarray(V, np.float32))).numpy()
+    d2 = scene(V, F).compute_distance(o3d.core.Tensor(np.asarray(gt_V, np.float32))).numpy()
+    return {"model_to_truth_mean_mm": round(1000 * float(d.mean()), 3),
+            "model_to_truth_p95_mm": round(1000 * float(np.quantile(d, 0.95)), 3),
+            "truth_to_model_mean_mm": round(1000 * float(d2.mean()), 3),
+            "truth_to_model_p95_mm": round(1000 * float(np.quantile(d2, 0.95)), 3)}
+
+
+def add_arguments(p: argparse.ArgumentParser):
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--repeat", type=int, default=3, help="builds to time")
+    p.add_argument("--method", default="skin", choices=("skin", "cages"))
+    p.add_argument("--imperfections", action="store_true", help="sensor noise, flying pixels, joint jitter on")
+    p.add_argument("--poisson-depth", type=int, default=8)
+
+
+def run(args) -> int:
+    from bodycast import codec
+    from services.rigger.build import Params, build_model
+
+    t = time.perf_counter()
+    print("bench rigger: making the synthetic capture ...", file=sys.stderr)
+    cap, gv, gf = synthetic_capture(bool(args.imperfections))
+    prep = time.perf_counter() - t
+    params = Params(method=args.method, poisson_depth=args.poisson_depth)
+    runs, cpus, model, rep = [], [], None, None
+    for k in range(max(1, args.repeat)):
+        t, c = time.perf_counter(), time.process_time()
+        model, rep = build_model(cap, params)
+        runs.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+        print(f"bench rigger: build {k + 1}/{args.repeat}: {runs[-1]:.2f} s", file=sys.stderr)
+    msg = model.to_msg()
+    nbytes = sum(len(memoryview(x).cast("B")) for x in codec.encode(codec.make_header("body_model", 1, 0), msg))
+    out = {"bench": "rigger", "method": args.method, "imperfections": bool(args.imperfections),
+           "build_s_median": round(float(np.median(runs)), 3), "build_s_min": round(float(np.min(runs)), 3),
+           "cpu_s_median": round(float(np.median(cpus)), 3), "runs_s": [round(r, 3) for r in runs],
+           "stages_s": rep.timings_s, "target_s": 3.0, "capture_prep_s": round(prep, 2),
+           "vertices": rep.vertices, "faces": rep.faces, "surface_vertices": rep.surface_vertices,
+           "boundary_length_m": round(rep.boundary_length_m, 4), "joint_rmse_m": round(rep.joint_rmse_m, 5),
+           "icp_rmse_m": None if not np.isfinite(rep.icp_rmse_m) else round(rep.icp_rmse_m, 5),
+           "icp_pairs": rep.icp_pairs, "texture_bytes": len(model.texture_jpeg), "seen_fraction": round(rep.seen_fraction, 4),
+           "scan_body_bytes": nbytes,
+           **surface_error(model.vertices_m, model.faces, gv, gf)}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:>24}: {v}")
+    return 0

@@ -1,0 +1,86 @@
+"""``bodycast bench sensor [--json]``: synthetic sensor render time per frame.
+
+Renders ``--frames`` frames spread over the default session (imperfections on, colour raw) and
+reports the median / p90 wall-clock milliseconds (and the CPU time of the rendering thread:
+on a shared machine wall > CPU) per frame for the whole frame (pose + depth + body index +
+colour + skeleton), for depth-only frames (``--no-color`` part), the encode cost of one frame's
+messages, and the projected time to record the default 30 s session at 30 fps
+(frames x (render + encode) on one core; ``bodycast sensor --record`` overlaps the two).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def add_arguments(p):
+    p.add_argument("--frames", type=int, default=40, help="frames to time (default 40)")
+    p.add_argument("--session", default="default", help="synthetic session (default: default)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _time(src, ts, cpu: list | None = None) -> list[float]:
+    out = []
+    for t in ts:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        src.frame_at(t)
+        out.append((time.perf_counter() - t0) * 1000)
+        if cpu is not None:
+            cpu.append((time.thread_time() - c0) * 1000)
+    return out
+
+
+def run(args) -> int:
+    from services.sensor.publish import encode_frame
+    from services.sensor.synthetic import SyntheticSource
+
+    t0 = time.perf_counter()
+    src = SyntheticSource(session=args.session)
+    setup_s = time.perf_counter() - t0
+    src.frame_at(0.0)  # warm-up (compiled loops load from the numba cache)
+    ts = np.linspace(0, src.duration_s, args.frames, endpoint=False)
+    cpu: list = []
+    full = _time(src, ts, cpu)
+    nocolor = SyntheticSource(session=args.session, color=False)
+    nocolor.frame_at(0.0)
+    depth = _time(nocolor, ts[: max(5, len(ts) // 2)])
+    f = src.frame_at(float(ts[len(ts) // 2]))
+    enc = []
+    for _ in range(5):
+        t1 = time.perf_counter()
+        encode_frame(f, f.seq, f.stamp_ns)
+        enc.append((time.perf_counter() - t1) * 1000)
+    enc_jpeg = []
+    for _ in range(3):
+        t1 = time.perf_counter()
+        encode_frame(f, f.seq, f.stamp_ns, color_jpeg=True)
+        enc_jpeg.append((time.perf_counter() - t1) * 1000)
+    n_default = int(round(30.0 * 30))
+    res = {
+        "frames_timed": len(full),
+        "render_ms_median": round(float(np.median(full)), 2),
+        "render_ms_p90": round(float(np.percentile(full, 90)), 2),
+        "render_cpu_ms_median": round(float(np.median(cpu)), 2),
+        "render_no_color_ms_median": round(float(np.median(depth)), 2),
+        "encode_raw_ms_median": round(float(np.median(enc)), 2),
+        "encode_jpeg_ms_median": round(float(np.median(enc_jpeg)), 2),
+        "setup_s": round(setup_s, 2),
+        "projected_default_session_s": round(n_default * (float(np.median(full)) + float(np.median(enc))) / 1000, 1),
+        "realtime_fps_render_only": round(1000 / float(np.median(full)), 1),
+    }
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:32s} {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    import argparse
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    sys.exit(run(p.parse_args()))

@@ -1,0 +1,114 @@
+"""``bodycast bench viewer``: skinning ms per frame (LBS, DQS, bone frames) and offscreen render
+fps at 1280x720 for the default person (the MakeHuman body, 13,380 vertices; also subdivided to
+~53,500 vertices, the size of a Poisson-depth-9 scan), animated with the real Kinect v2 recording.
+
+Render fps counts what a video frame costs: skin + render + read the image back (llvmpipe
+renders asynchronously, so a render without the read-back is not a frame). Besides wall-clock
+medians the output has CPU-time medians (``*_cpu_ms``): the cost on an idle core, which is what
+to compare when other processes share the machine (``load_avg_1m`` says how busy it was).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def add_arguments(p):
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--frames", type=int, default=60, help="frames per measurement")
+    p.add_argument("--size", default="1280x720", help="render size WxH")
+    p.add_argument("--no-render", action="store_true", help="skinning only")
+    p.add_argument("--subdivided", action=__import__("argparse").BooleanOptionalAction, default=True,
+                   help="also measure the ~53k-vertex model")
+
+
+def _recording(model):
+    from bodycast.paths import shared_data_dir
+    path = shared_data_dir() / "kinect2-skeleton" / "recorded_skeleton.json"
+    d = json.load(open(path))
+    P = np.array([[[j["cameraX"], j["cameraY"], j["cameraZ"]] for j in f["joints"]] for f in d])
+    Q = np.array([[[j["orientationX"], j["orientationY"], j["orientationZ"], j["orientationW"]] for j in f["joints"]]
+                  for f in d])
+    return P - P[0, 0] + model.joints_m[0], Q
+
+
+def _median_ms(fn, n, cpu_clock=time.thread_time):
+    """(wall median, wall p95, CPU-time median) in ms. The CPU time is what a frame costs on an
+    idle core: on a shared machine (other processes on the cores) the wall figures inflate."""
+    ts, cs = [], []
+    for k in range(n):
+        c = cpu_clock()
+        t = time.perf_counter()
+        fn(k)
+        ts.append(time.perf_counter() - t)
+        cs.append(cpu_clock() - c)
+    return float(np.median(ts) * 1e3), float(np.percentile(ts, 95) * 1e3), float(np.median(cs) * 1e3)
+
+
+def run(args) -> int:
+    from services.viewer.animate import Skinner
+    from services.viewer.demo_model import makehuman_model
+    out = {"person": "makehuman (services.viewer.demo_model)", "frames": args.frames}
+    models = [("13k", makehuman_model())]
+    if args.subdivided:
+        models.append(("53k", makehuman_model(subdivisions=1)))
+    P, Q = _recording(models[0][1])
+    n = args.frames
+    for tag, m in models:
+        sk = Skinner(m)
+        Ms = [sk.matrices(P[k % len(P)], Q[k % len(P)], True) for k in range(n)]
+        out[f"vertices_{tag}"] = int(len(m.vertices_m))
+        for method in ("lbs", "dqs"):
+            sk.skin(Ms[0], method)  # warm
+            med, p95, cpu = _median_ms(lambda k: sk.skin(Ms[k], method), n)
+            out[f"skin_{method}_ms_{tag}"] = round(med, 3)
+            out[f"skin_{method}_p95_ms_{tag}"] = round(p95, 3)
+            out[f"skin_{method}_cpu_ms_{tag}"] = round(cpu, 3)
+        print(f"bench viewer: {tag} skinning done", file=sys.stderr)
+    sk = Skinner(models[0][1])
+    med, _, cpu = _median_ms(lambda k: sk.matrices(P[k % len(P)], Q[k % len(P)], True), n)
+    out["bone_frames_ms"] = round(med, 3)
+    out["bone_frames_cpu_ms"] = round(cpu, 3)
+    if not args.no_render:
+        from services.viewer.main import parse_size
+        from services.viewer.render import Renderer
+        from services.viewer.room import Navigator, Room
+        w, h = parse_size(args.size)
+        out["render_size"] = f"{w}x{h}"
+        for tag, m in models:
+            sk = Skinner(m)
+            room = Room.around(m.vertices_m)
+            r = Renderer((w, h), off_screen=True, room=room)
+            v, nrm = sk.pose(m.joints_m)
+            a = r.set_person(m, v, nrm)
+            r.set_camera(*Navigator(room, target=m.joints_m[0]).camera())
+            r.set_texts("", ["render 00 fps (dqs)", "skeleton latency 1.0 ms", "skeleton 12.0 kbit/s",
+                             "frames lost 0", f"scan 1: {len(m.vertices_m)} vertices"])
+
+            def frame(k):
+                pts, nn = a.buffers()
+                sk.skin(sk.matrices(P[k % len(P)], Q[k % len(P)], True), out=pts, out_normals=nn)
+                a.modified()
+                r.render()
+                r.image()
+
+            for k in range(3):
+                frame(k)
+            med, p95, cpu = _median_ms(frame, n, time.process_time)
+            out[f"render_fps_{tag}"] = round(1000.0 / med, 1)
+            out[f"frame_p95_ms_{tag}"] = round(p95, 1)
+            out[f"frame_cpu_ms_{tag}"] = round(cpu, 1)  # all threads (llvmpipe renders on several)
+            r.close()
+            print(f"bench viewer: {tag} render done", file=sys.stderr)
+    import os
+    out["cpus"] = os.cpu_count()
+    out["load_avg_1m"] = round(os.getloadavg()[0], 2)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:24s} {v}")
+    return 0

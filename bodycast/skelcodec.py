@@ -1,0 +1,678 @@
+"""Skeleton wire codec (net.skeleton payloads): one tracked body per frame, quantized, predicted
+from the previous frame of the same body, Rice-coded, a keyframe every N frames.
+
+Used by the streamer (:class:`Encoder`) and every receiver (:class:`Decoder`).
+
+Quantization (the only loss)
+----------------------------
+* Positions: each component rounded to a lattice of ``pos_step`` (default 2 mm, sent in the
+  keyframe in micrometres): integer ``P = round(p / step)``. Max joint error = step * sqrt(3) / 2
+  (1.73 mm at 2 mm).
+* Rotations (bodies with orientations): at a keyframe the joint's quaternion ``q`` (sign chosen so
+  w >= 0) is mapped to its rotation vector ``log(q)`` (axis * angle, degrees) and each component
+  rounded to ``rot_step`` (default 1 deg, sent in millidegrees): integers ``K``; the keyframe
+  rotation is ``R = exp(K * step)``. Every later frame sends the integers
+  ``A = round(log(R^-1 q) / step)`` of the rotation relative to that keyframe rotation
+  (the sign of ``R^-1 q`` chosen so w >= 0: q and -q give the same integers). Decoded
+  ``q' = R * exp(A * step)``. ``exp`` is 1-Lipschitz from rotation vectors to rotation angles,
+  so the max rotation error is step * sqrt(3) / 2 (0.87 deg at 1 deg) whatever the prediction.
+* Leaf joints carry zero quaternions (Kinect SDK): a 25-bit zero mask in the keyframe; they are
+  not coded and decode as zero rows. A change of the mask forces a keyframe.
+
+Prediction and entropy coding
+-----------------------------
+Delta frames send integer residuals, lossless on the integers above:
+
+* position: ``dP_j = P_j(t) - P_j(t-1)``; the residual is ``dP_j - dP_parent(j)`` (the root sends
+  ``dP_root``): a body that moves as a whole costs almost nothing below the root.
+* rotation: ``A_j(t) - A_j(t-1)``.
+
+Each residual is zigzag-mapped (``v >= 0 -> 2v``, ``v < 0 -> -2v-1``) and Rice-coded with a
+per-joint parameter ``k_j = clamp(floor(log2(mean_zz_j(t-1) + 0.5)), 0, 12)`` taken from the
+same joint's residuals in the previous frame (known to the decoder; a default after a keyframe),
+so no side information is sent. Rice code of ``m`` with parameter ``k``: ``q = m >> k`` ones,
+a zero, then the ``k`` low bits of ``m``; when ``q >= 20`` it is 20 ones followed by the Elias-gamma
+code of ``m + 1`` (escape for Kinect's orientation flips). Keyframes code parent-relative
+positions and absolute rotation integers with one optimal ``k`` per block (4 bits).
+
+Frame layout (bytes; bitstream MSB first)
+-----------------------------------------
+::
+
+    0      1  0xB1: magic 0xB (high nibble), format version 1 (low nibble)
+    1      1  flags: bit0 keyframe, bit1 has_orientation, bit2 gone (body left), bits4-6 body id 0-5
+    2      2  seq, uint16 little-endian, per body, wraps
+    4      .  keyframe: uvarint stamp_us, uvarint tracking_id, uvarint pos_step_um,
+              [uvarint rot_step_mdeg if has_orientation]
+              delta:    zigzag varint (dt_us - previous dt_us); the previous dt is 0 after a keyframe
+              gone:     uvarint stamp_us
+    .      .  bitstream, zero-padded to a byte:
+              keyframe: 25 x 2 bits tracking_state; [25 bits zero mask]; root P as 3 x 18-bit two's
+                        complement; 4-bit k, 72 Rice codes of P_j - P_parent (joints 1..24);
+                        [4-bit k, Rice codes of K for the 3 components of each unmasked joint]
+              delta:    1 bit "tracking_state changed" [+ 25 x 2 bits]; 75 Rice codes of position
+                        residuals (joint-major, x y z); [Rice codes of rotation residuals]
+              gone:     empty
+    -2     2  CRC: low 16 bits of zlib.crc32 of all preceding bytes, little-endian
+
+A delta frame is decodable only right after frame ``seq - 1`` of the same body: a receiver that
+joins late or loses a frame gets ``None`` until the next keyframe (at most ``keyframe_interval``
+frames). A frame up to 4096 seqs behind the last decoded one (a late copy from the second TCP
+path) is ignored without disturbing the state. Source timestamps travel at microsecond
+resolution (``stamp_ns`` decodes as a multiple of 1000). Corrupt input raises
+:class:`CorruptFrame` with a short ``reason`` for drop counters.
+
+Transport helpers (bottom of this module): net.skeleton is bound on two ports (``ALT_PORT_DELTA``)
+so receivers can take every frame over two TCP connections (:func:`subscribe`), and
+:func:`receiver_hook` gives a receiver's sockets small receive buffers so the scan's TCP window
+stays near the path's bandwidth-delay product (see services/streamer/README.md).
+
+Sizes on the real Kinect v2 recordings (``bodycast bench skeleton``): 72 bytes/frame mean with
+orientations (kinectron), 35-37 positions only (LabanotationSuite); keyframes 99-170 bytes.
+"""
+from __future__ import annotations
+
+import zlib
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from .skeleton import N_JOINTS, PARENTS, TOPO_ORDER
+
+MAGIC = 0xB1
+MAX_BODIES = 6
+STALE_WINDOW = 4096  # a frame up to this many seqs behind the last decoded one is a late copy
+FLAG_KEY, FLAG_ORIENT, FLAG_GONE = 1, 2, 4
+RICE_QMAX = 20
+ROOT_BITS = 18
+K_MAX = 12
+_DEFAULT_ZZ = 4.0  # residual magnitude assumed right after a keyframe (k = 2)
+_NONROOT = np.arange(1, N_JOINTS)
+_PAR = PARENTS.astype(np.int64)
+
+
+class CorruptFrame(ValueError):
+    """A payload that is not a valid skeleton frame. ``reason``: a drop-counter key
+    (truncated, bad_magic, bad_crc, bad_body_id, bad_bitstream)."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+        self.detail = detail
+
+
+# ---------------------------------------------------------------- quaternions (x, y, z, w), float64
+def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) xyzw quaternions."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], -1)
+
+
+def qconj(a: np.ndarray) -> np.ndarray:
+    return a * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def qlog_deg(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit xyzw -> (..., 3) rotation vectors in degrees (hemisphere w >= 0, angle <= 180)."""
+    q = np.where(q[..., 3:4] < 0, -q, q)
+    v = q[..., :3]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    th = 2.0 * np.arctan2(s, q[..., 3:4])
+    return np.degrees(np.where(s > 1e-12, v / np.maximum(s, 1e-12) * th, 2.0 * v))
+
+
+def qexp_deg(w: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors in degrees -> (..., 4) unit xyzw quaternions."""
+    w = np.radians(w)
+    th = np.linalg.norm(w, axis=-1, keepdims=True)
+    s = np.where(th > 1e-12, np.sin(th / 2) / np.maximum(th, 1e-12), 0.5)
+    return np.concatenate([w * s, np.cos(th / 2)], -1)
+
+
+def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between (..., 4) quaternions a and b (q and -q are the same rotation)."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(2 * np.arccos(np.clip(np.abs((a * b).sum(-1)), 0.0, 1.0)))
+
+
+# ---------------------------------------------------------------- varints and bits
+def _uvarint(n: int, out: bytearray) -> None:
+    while True:
+        b = n & 0x7F
+        n >>= 7
+        if n:
+            out.append(b | 0x80)
+        else:
+            out.append(b)
+            return
+
+
+def _read_uvarint(buf: bytes, pos: int, end: int) -> tuple[int, int]:
+    n = shift = 0
+    while True:
+        if pos >= end:
+            raise CorruptFrame("truncated", "varint runs past the end")
+        b = buf[pos]
+        pos += 1
+        n |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return n, pos
+        shift += 7
+        if shift > 70:
+            raise CorruptFrame("bad_bitstream", "varint too long")
+
+
+def _zz(v: int) -> int:
+    return 2 * v if v >= 0 else -2 * v - 1
+
+
+def _unzz(m: int) -> int:
+    return m >> 1 if not m & 1 else -((m + 1) >> 1)
+
+
+def _zz_arr(v: np.ndarray) -> np.ndarray:
+    v = v.astype(np.int64)
+    return np.where(v >= 0, 2 * v, -2 * v - 1)
+
+
+def _rice_bits(m: int, k: int) -> str:
+    q = m >> k
+    if q < RICE_QMAX:
+        return "1" * q + "0" + (format(m & ((1 << k) - 1), f"0{k}b") if k else "")
+    g = m + 1  # escape: Elias gamma of m + 1
+    nb = g.bit_length()
+    return "1" * RICE_QMAX + "0" * (nb - 1) + format(g, "b")
+
+
+def _rice_block(ms, ks) -> str:
+    """Rice codes of the zigzag values ``ms`` with parameters ``ks`` (array or one int), as a
+    '0'/'1' string."""
+    ml = np.asarray(ms, np.int64).ravel().tolist()
+    kl = np.broadcast_to(np.asarray(ks, np.int64), (len(ml),)).tolist()
+    return "".join([_rice_bits(m, k) for m, k in zip(ml, kl)])
+
+def _rice_len(m: np.ndarray, k) -> np.ndarray:
+    q = m >> k
+    g = np.floor(np.log2(m + 1.0)).astype(np.int64)
+    return np.where(q < RICE_QMAX, q + 1 + k, RICE_QMAX + 2 * g + 1)
+
+
+def _best_k(m: np.ndarray) -> int:
+    if m.size == 0:
+        return 0
+    return int(min(range(16), key=lambda k: int(_rice_len(m, k).sum())))
+
+
+def _context_k(prev_zz: np.ndarray) -> np.ndarray:
+    """(J, C) zigzag residuals of the previous frame -> (J,) Rice parameters."""
+    a = prev_zz.mean(axis=1) + 0.5
+    return np.clip(np.floor(np.log2(a)), 0, K_MAX).astype(np.int64)
+
+
+class _BitReader:
+    __slots__ = ("bits", "pos")
+
+    def __init__(self, data: bytes):
+        self.bits = "".join(format(b, "08b") for b in data) if data else ""
+        self.pos = 0
+
+    def read(self, n: int) -> int:
+        if n == 0:
+            return 0
+        end = self.pos + n
+        if end > len(self.bits):
+            raise CorruptFrame("truncated", "bitstream ends early")
+        v = int(self.bits[self.pos:end], 2)
+        self.pos = end
+        return v
+
+    def rice(self, k: int) -> int:
+        bits, pos = self.bits, self.pos
+        z = bits.find("0", pos, pos + RICE_QMAX)
+        if z < 0:  # escape (or the stream ran out)
+            if pos + RICE_QMAX > len(bits):
+                raise CorruptFrame("truncated", "bitstream ends inside a code")
+            pos += RICE_QMAX
+            one = bits.find("1", pos, pos + 40)
+            if one < 0:
+                raise CorruptFrame("bad_bitstream", "escape code without a value")
+            nb = one - pos + 1
+            self.pos = one
+            return self.read(nb) - 1
+        q = z - pos
+        self.pos = z + 1
+        return (q << k) | self.read(k)
+
+    def rice_many(self, ks) -> list[int]:
+        bits, pos, n = self.bits, self.pos, len(self.bits)
+        out = []
+        for k in np.asarray(ks, np.int64).tolist():
+            z = bits.find("0", pos, pos + RICE_QMAX)
+            if z < 0 or z + 1 + k > n:
+                self.pos = pos
+                out.append(self.rice(k))  # escape or truncation: the careful path
+                pos = self.pos
+                continue
+            end = z + 1 + k
+            out.append(((z - pos) << k) | (int(bits[z + 1:end], 2) if k else 0))
+            pos = end
+        self.pos = pos
+        return out
+
+
+# ---------------------------------------------------------------- encoder
+@dataclass
+class _EncState:
+    tracking_id: int
+    has_orientation: bool
+    seq: int
+    since_key: int
+    stamp_us: int
+    dt_us: int
+    P: np.ndarray  # (25, 3) int64 quantized positions of the last frame
+    state: np.ndarray  # (25,) uint8
+    mask: np.ndarray | None  # (25,) bool, True = zero quaternion (not coded)
+    Rkey: np.ndarray | None  # (25, 4) float64 keyframe rotations
+    A: np.ndarray | None  # (25, 3) int64 last rotation integers (relative to Rkey)
+    pzz: np.ndarray  # (25, 3) previous position residual zigzags
+    rzz: np.ndarray | None  # (25, 3) previous rotation residual zigzags
+
+
+class Encoder:
+    """Skeleton frames of up to 6 bodies -> payload bytes (one body per payload).
+
+    ``keyframe_interval``: frames between keyframes of a body (a receiver that joins or loses a
+    frame resynchronises within that many frames). ``position_step_m``: position lattice
+    (max error = step * sqrt(3) / 2). ``rotation_step_deg``: rotation-vector lattice (max error
+    = step * sqrt(3) / 2).
+    """
+
+    def __init__(self, keyframe_interval: int = 30, position_step_m: float = 0.002, rotation_step_deg: float = 1.0):
+        if keyframe_interval < 1:
+            raise ValueError("keyframe_interval must be >= 1")
+        self.keyframe_interval = int(keyframe_interval)
+        self.pos_step_um = max(1, int(round(position_step_m * 1e6)))
+        self.rot_step_mdeg = max(1, int(round(rotation_step_deg * 1000)))
+        self._pos_step = self.pos_step_um * 1e-6
+        self._rot_step = self.rot_step_mdeg * 1e-3
+        self._bodies: dict[int, _EncState] = {}
+        self._force: set[int] = set()
+        self._seq: dict[int, int] = {}
+
+    # public ------------------------------------------------------
+    def force_keyframe(self, body_id: int | None = None) -> None:
+        """Make the next frame of ``body_id`` (all bodies when None) a keyframe."""
+        self._force.update(range(MAX_BODIES) if body_id is None else [int(body_id)])
+
+    def encode(self, body: dict, stamp_ns: int) -> bytes:
+        """One body (body.json fields: body_number, tracking_id, position_m (25, 3) float32 metres,
+        orientation_xyzw (25, 4), tracking_state (25,) uint8, has_orientation) -> payload bytes."""
+        bid = int(body.get("body_number", 0))
+        if not 0 <= bid < MAX_BODIES:
+            raise ValueError(f"body_number {bid} outside 0..{MAX_BODIES - 1}")
+        pos = np.asarray(body["position_m"], np.float64).reshape(N_JOINTS, 3)
+        if not np.isfinite(pos).all():
+            raise ValueError("non-finite joint positions")
+        has_or = bool(body.get("has_orientation", False))
+        state = np.asarray(body.get("tracking_state", np.full(N_JOINTS, 2)), np.uint8).reshape(N_JOINTS)
+        tid = int(body.get("tracking_id", 0))
+        stamp_us = int(stamp_ns) // 1000
+        P = np.round(pos / self._pos_step).astype(np.int64)
+        lim = 1 << (ROOT_BITS - 1)
+        if np.abs(P[0]).max() >= lim or np.abs(P[_NONROOT] - P[_PAR[_NONROOT]]).max() >= 1 << 24:
+            raise ValueError("joint positions out of the codec's range")
+        q = mask = None
+        if has_or:
+            q = np.asarray(body["orientation_xyzw"], np.float64).reshape(N_JOINTS, 4)
+            n = np.linalg.norm(q, axis=1)
+            mask = n < 0.5
+            q = np.where(mask[:, None], np.array([0, 0, 0, 1.0]), q / np.where(mask, 1.0, n)[:, None])
+        st = self._bodies.get(bid)
+        seq = (self._seq.get(bid, -1) + 1) & 0xFFFF
+        self._seq[bid] = seq
+        key = (st is None or bid in self._force or st.since_key + 1 >= self.keyframe_interval
+               or st.tracking_id != tid or st.has_orientation != has_or
+               or (has_or and not np.array_equal(st.mask, mask)) or stamp_us < st.stamp_us)
+        self._force.discard(bid)
+        if key:
+            return self._keyframe(bid, seq, tid, stamp_us, P, state, has_or, q, mask)
+        return self._delta(st, bid, seq, stamp_us, P, state, q)
+
+    def gone(self, body_id: int, stamp_ns: int) -> bytes:
+        """A frame telling receivers that body ``body_id`` is no longer tracked."""
+        bid = int(body_id)
+        self._bodies.pop(bid, None)
+        seq = (self._seq.get(bid, -1) + 1) & 0xFFFF
+        self._seq[bid] = seq
+        out = bytearray([MAGIC, FLAG_GONE | (bid << 4), seq & 0xFF, seq >> 8])
+        _uvarint(int(stamp_ns) // 1000, out)
+        return _finish(out, "")
+
+    def encode_all(self, bodies: list[dict], stamp_ns: int) -> list[bytes]:
+        """Payloads for one capture instant: each body, then a gone frame for every body that was
+        tracked at the previous call and is missing now."""
+        out = [self.encode(b, stamp_ns) for b in bodies]
+        now = {int(b.get("body_number", 0)) for b in bodies}
+        for bid in sorted(set(self._bodies) - now):
+            out.append(self.gone(bid, stamp_ns))
+        return out
+
+    # internals ---------------------------------------------------
+    def _keyframe(self, bid, seq, tid, stamp_us, P, state, has_or, q, mask) -> bytes:
+        out = bytearray([MAGIC, FLAG_KEY | (FLAG_ORIENT if has_or else 0) | (bid << 4), seq & 0xFF, seq >> 8])
+        _uvarint(stamp_us, out)
+        _uvarint(tid, out)
+        _uvarint(self.pos_step_um, out)
+        bits = ["".join(format(int(s), "02b") for s in state)]
+        Rkey = A = rzz = None
+        if has_or:
+            _uvarint(self.rot_step_mdeg, out)
+            bits.append("".join("1" if m else "0" for m in mask))
+        lim = 1 << ROOT_BITS
+        bits.append("".join(format(int(v) % lim, f"0{ROOT_BITS}b") for v in P[0]))
+        rel = _zz_arr(P[_NONROOT] - P[_PAR[_NONROOT]]).ravel()
+        k = _best_k(rel)
+        bits.append(format(k, "04b") + _rice_block(rel, k))
+        if has_or:
+            K = np.round(qlog_deg(q) / self._rot_step).astype(np.int64)
+            K[mask] = 0
+            Rkey = qexp_deg(K * self._rot_step)
+            kz = _zz_arr(K[~mask]).ravel()
+            kk = _best_k(kz)
+            bits.append(format(kk, "04b") + _rice_block(kz, kk))
+            A = np.zeros((N_JOINTS, 3), np.int64)
+            rzz = np.full((N_JOINTS, 3), _DEFAULT_ZZ)
+        self._bodies[bid] = _EncState(tid, has_or, seq, 0, stamp_us, 0, P, state.copy(), mask, Rkey, A,
+                                      np.full((N_JOINTS, 3), _DEFAULT_ZZ), rzz)
+        return _finish(out, "".join(bits))
+
+    def _delta(self, st: _EncState, bid, seq, stamp_us, P, state, q) -> bytes:
+        out = bytearray([MAGIC, (FLAG_ORIENT if st.has_orientation else 0) | (bid << 4), seq & 0xFF, seq >> 8])
+        dt = stamp_us - st.stamp_us
+        _uvarint(_zz(dt - st.dt_us), out)
+        bits = []
+        if np.array_equal(state, st.state):
+            bits.append("0")
+        else:
+            bits.append("1" + "".join(format(int(s), "02b") for s in state))
+        dP = P - st.P
+        res = dP.copy()
+        res[_NONROOT] -= dP[_PAR[_NONROOT]]
+        pzz = _zz_arr(res)
+        ks = _context_k(st.pzz)
+        bits.append(_rice_block(pzz, np.repeat(ks, 3)))
+        if st.has_orientation:
+            rel = qmul(qconj(st.Rkey), q)
+            A = np.round(qlog_deg(rel) / self._rot_step).astype(np.int64)
+            A[st.mask] = 0
+            rzz = _zz_arr(A - st.A)
+            live = ~st.mask
+            kr = np.repeat(_context_k(st.rzz)[live], 3)
+            bits.append(_rice_block(rzz[live], kr))
+            st.A, st.rzz = A, rzz
+        st.seq, st.since_key, st.dt_us, st.stamp_us = seq, st.since_key + 1, dt, stamp_us
+        st.P, st.state, st.pzz = P, state.copy(), pzz
+        return _finish(out, "".join(bits))
+
+
+def _finish(out: bytearray, bits: str) -> bytes:
+    if bits:
+        pad = (-len(bits)) % 8
+        bits += "0" * pad
+        out += int(bits, 2).to_bytes(len(bits) // 8, "big")
+    crc = zlib.crc32(out) & 0xFFFF
+    out += bytes([crc & 0xFF, crc >> 8])
+    return bytes(out)
+
+
+# ---------------------------------------------------------------- decoder
+@dataclass
+class _DecState:
+    tracking_id: int
+    has_orientation: bool
+    seq: int
+    stamp_us: int
+    dt_us: int
+    pos_step: float
+    rot_step: float
+    P: np.ndarray
+    state: np.ndarray
+    mask: np.ndarray | None
+    Rkey: np.ndarray | None
+    A: np.ndarray | None
+    pzz: np.ndarray
+    rzz: np.ndarray | None
+
+
+def peek(payload: bytes) -> dict:
+    """Header of a payload without decoding it: body_id, seq, keyframe, gone, has_orientation.
+    Checks magic, length and CRC (raises :class:`CorruptFrame`)."""
+    b = _check(payload)
+    f = b[1]
+    return {"body_id": f >> 4, "seq": b[2] | (b[3] << 8), "keyframe": bool(f & FLAG_KEY),
+            "gone": bool(f & FLAG_GONE), "has_orientation": bool(f & FLAG_ORIENT)}
+
+
+def _check(payload) -> bytes:
+    b = bytes(payload)
+    if len(b) < 7:
+        raise CorruptFrame("truncated", f"{len(b)} bytes")
+    if b[0] != MAGIC:
+        raise CorruptFrame("bad_magic", f"first byte 0x{b[0]:02x}, want 0x{MAGIC:02x}")
+    crc = zlib.crc32(b[:-2]) & 0xFFFF
+    if crc != b[-2] | (b[-1] << 8):
+        raise CorruptFrame("bad_crc", f"{len(b)} bytes")
+    if b[1] >> 4 >= MAX_BODIES or b[1] & 0x88:
+        raise CorruptFrame("bad_body_id", f"flags 0x{b[1]:02x}")
+    return b
+
+
+class Decoder:
+    """Payload bytes -> body dict, keeping per-body prediction state.
+
+    :meth:`decode` returns None for a valid frame that cannot be shown yet or is not new, counted
+    in ``waiting`` by reason: ``no_keyframe`` (joined mid-stream), ``gap`` (a frame was lost: wait
+    for the next keyframe), ``duplicate`` (a copy or an older frame). It raises
+    :class:`CorruptFrame` for bad input (the caller counts its reason).
+    """
+
+    def __init__(self):
+        self._bodies: dict[int, _DecState] = {}
+        self.waiting: Counter = Counter()
+        self.decoded = 0
+        self.keyframes = 0
+
+    def reset(self) -> None:
+        self._bodies.clear()
+
+    def decode(self, payload: bytes) -> dict | None:
+        """Returns {body_id, body_number, tracking_id, stamp_ns, seq, keyframe, gone, has_orientation,
+        position_m (25, 3) float32 metres camera space, orientation_xyzw (25, 4) float32 (zero rows
+        for leaf joints and positions-only bodies), tracking_state (25,) uint8}; a ``gone`` frame
+        returns only body_id, body_number, stamp_ns, seq and gone=True (the body left)."""
+        b = _check(payload)
+        flags = b[1]
+        bid = flags >> 4
+        seq = b[2] | (b[3] << 8)
+        end = len(b) - 2
+        pos = 4
+        try:
+            if flags & FLAG_GONE:
+                stamp_us, pos = _read_uvarint(b, pos, end)
+                self._bodies.pop(bid, None)
+                return {"body_id": bid, "body_number": bid, "stamp_ns": stamp_us * 1000, "seq": seq,
+                        "gone": True, "keyframe": False}
+            if flags & FLAG_KEY:
+                out = self._keyframe(b, pos, end, bid, seq, bool(flags & FLAG_ORIENT))
+            else:
+                out = self._delta(b, pos, end, bid, seq, bool(flags & FLAG_ORIENT))
+        except CorruptFrame:
+            raise
+        except (ValueError, IndexError, OverflowError) as e:
+            raise CorruptFrame("bad_bitstream", f"{type(e).__name__}: {e}") from None
+        if out is not None:
+            self.decoded += 1
+        return out
+
+    def _keyframe(self, b, pos, end, bid, seq, has_or):
+        stamp_us, pos = _read_uvarint(b, pos, end)
+        old = self._bodies.get(bid)
+        if old is not None and (old.seq - seq) & 0xFFFF <= STALE_WINDOW and stamp_us <= old.stamp_us:
+            self.waiting["duplicate"] += 1  # late copy of a keyframe we are past (a restart stamps later)
+            return None
+        tid, pos = _read_uvarint(b, pos, end)
+        step_um, pos = _read_uvarint(b, pos, end)
+        rot_mdeg = 0
+        if has_or:
+            rot_mdeg, pos = _read_uvarint(b, pos, end)
+        if step_um == 0 or (has_or and rot_mdeg == 0):
+            raise CorruptFrame("bad_bitstream", "zero quantization step")
+        r = _BitReader(b[pos:end])
+        state = np.array([r.read(2) for _ in range(N_JOINTS)], np.uint8)
+        if state.max() > 2:
+            raise CorruptFrame("bad_bitstream", "tracking state > 2")
+        mask = None
+        if has_or:
+            mask = np.array([r.read(1) for _ in range(N_JOINTS)], bool)
+        lim = 1 << ROOT_BITS
+        root = [r.read(ROOT_BITS) for _ in range(3)]
+        root = [v - lim if v >= lim >> 1 else v for v in root]
+        k = r.read(4)
+        rel = np.array([_unzz(m) for m in r.rice_many([k] * (3 * (N_JOINTS - 1)))], np.int64).reshape(-1, 3)
+        P = np.zeros((N_JOINTS, 3), np.int64)
+        P[0] = root
+        P[_NONROOT] = rel
+        for j in TOPO_ORDER[1:]:
+            P[j] += P[_PAR[j]]
+        Rkey = A = rzz = None
+        rot_step = rot_mdeg * 1e-3
+        if has_or:
+            kk = r.read(4)
+            nlive = int((~mask).sum())
+            K = np.zeros((N_JOINTS, 3), np.int64)
+            K[~mask] = np.array([_unzz(m) for m in r.rice_many([kk] * (3 * nlive))], np.int64).reshape(-1, 3)
+            Rkey = qexp_deg(K * rot_step)
+            A = np.zeros((N_JOINTS, 3), np.int64)
+            rzz = np.full((N_JOINTS, 3), _DEFAULT_ZZ)
+        st = _DecState(tid, has_or, seq, stamp_us, 0, step_um * 1e-6, rot_step, P, state, mask, Rkey, A,
+                       np.full((N_JOINTS, 3), _DEFAULT_ZZ), rzz)
+        self._bodies[bid] = st
+        self.keyframes += 1
+        return self._output(bid, st, True)
+
+    def _delta(self, b, pos, end, bid, seq, has_or):
+        st = self._bodies.get(bid)
+        if st is None:
+            self.waiting["no_keyframe"] += 1
+            return None
+        if (st.seq - seq) & 0xFFFF <= STALE_WINDOW:
+            self.waiting["duplicate"] += 1  # a copy we have (redundant paths) or an older frame
+            return None
+        if seq != (st.seq + 1) & 0xFFFF or has_or != st.has_orientation:
+            del self._bodies[bid]
+            self.waiting["gap"] += 1
+            return None
+        ddt, pos = _read_uvarint(b, pos, end)
+        dt = st.dt_us + _unzz(ddt)
+        r = _BitReader(b[pos:end])
+        state = st.state
+        if r.read(1):
+            state = np.array([r.read(2) for _ in range(N_JOINTS)], np.uint8)
+            if state.max() > 2:
+                raise CorruptFrame("bad_bitstream", "tracking state > 2")
+        ks = np.repeat(_context_k(st.pzz), 3)
+        pzz = np.array(r.rice_many(ks), np.int64).reshape(N_JOINTS, 3)
+        res = np.where(pzz & 1, -((pzz + 1) >> 1), pzz >> 1)
+        dP = res.copy()
+        for j in TOPO_ORDER[1:]:
+            dP[j] += dP[_PAR[j]]
+        A = rzz = None
+        if has_or:
+            live = ~st.mask
+            kr = np.repeat(_context_k(st.rzz)[live], 3)
+            rzz = np.zeros((N_JOINTS, 3), np.int64)
+            rzz[live] = np.array(r.rice_many(kr), np.int64).reshape(-1, 3)
+            A = st.A + np.where(rzz & 1, -((rzz + 1) >> 1), rzz >> 1)
+        # commit only after the whole frame parsed
+        st.P = st.P + dP
+        st.state, st.pzz, st.seq, st.dt_us, st.stamp_us = state, pzz, seq, dt, st.stamp_us + dt
+        if has_or:
+            st.A, st.rzz = A, rzz
+        return self._output(bid, st, False)
+
+    @staticmethod
+    def _output(bid, st: _DecState, key: bool) -> dict:
+        orient = np.zeros((N_JOINTS, 4), np.float32)
+        if st.has_orientation:
+            q = qmul(st.Rkey, qexp_deg(st.A * st.rot_step))
+            q[st.mask] = 0.0
+            orient = q.astype(np.float32)
+        return {"body_id": bid, "body_number": bid, "tracking_id": st.tracking_id, "stamp_ns": st.stamp_us * 1000,
+                "seq": st.seq, "keyframe": key, "gone": False, "has_orientation": st.has_orientation,
+                "position_m": (st.P * st.pos_step).astype(np.float32), "orientation_xyzw": orient,
+                "tracking_state": st.state.copy()}
+
+
+def max_errors(body: dict, decoded: dict) -> tuple[float, float]:
+    """(max joint position error in mm, max joint rotation error in degrees; 0 without
+    orientations) of one decoded frame against its float input."""
+    pe = float(np.linalg.norm(np.asarray(body["position_m"], np.float64) - decoded["position_m"], axis=1).max() * 1000)
+    re = 0.0
+    if body.get("has_orientation"):
+        q = np.asarray(body["orientation_xyzw"], np.float64)
+        live = np.linalg.norm(q, axis=1) >= 0.5
+        if live.any():
+            re = float(rotation_error_deg(q[live], decoded["orientation_xyzw"][live].astype(np.float64)).max())
+    return pe, re
+
+
+# ---------------------------------------------------------------- transport: two TCP paths
+#: net.skeleton is also bound on ``port + ALT_PORT_DELTA`` (same socket, same frames). A receiver
+#: connected to both gets every frame twice over two TCP connections and keeps the first copy
+#: (the bus skips the late one as a duplicate): one connection's loss recovery (a retransmit
+#: stalls TCP for ~an RTT plus the reordering window) no longer delays the frames behind it.
+ALT_PORT_DELTA = 50
+
+
+def alt_endpoint(endpoint: str) -> str:
+    """``tcp://host:port`` -> ``tcp://host:(port + ALT_PORT_DELTA)``."""
+    head, port = endpoint.rsplit(":", 1)
+    return f"{head}:{int(port) + ALT_PORT_DELTA}"
+
+
+def bind_second_path(publisher) -> str:
+    """Bind a bus Publisher's socket also on its alternate endpoint; returns that endpoint."""
+    ep = alt_endpoint(publisher.endpoint)
+    publisher.sock.bind(ep)
+    return ep
+
+
+def subscribe(bus, topic: str = "net.skeleton", two_paths: bool = True, **kw):
+    """``bus.subscribe(topic)`` plus a second connection to the alternate endpoint (receivers)."""
+    sub = bus.subscribe(topic, **kw)
+    if two_paths:
+        sub.sock.connect(alt_endpoint(sub.endpoint))
+    return sub
+
+
+#: Receive buffer for a receiver's sockets (bytes; the kernel doubles it). It bounds the TCP
+#: window of the net.scan connection, so at most ~this much scan data is ever in flight and the
+#: bottleneck queue that skeleton frames wait behind stays short (6.38 Mbit/s, 40 ms RTT: the
+#: window ~ the path's bandwidth-delay product, so the scan still moves at ~link rate).
+RECEIVER_RCVBUF = 16384
+
+
+def receiver_hook(inner=None, rcvbuf: int = RECEIVER_RCVBUF):
+    """Bus hook for receivers: small receive buffers on subscriber sockets, then ``inner``
+    (e.g. :func:`bodycast.keys.client_hook`)."""
+    def hook(sock, kind):
+        if kind == "sub" and rcvbuf > 0:
+            import zmq
+            sock.setsockopt(zmq.RCVBUF, int(rcvbuf))
+        if inner is not None:
+            inner(sock, kind)
+    return hook

@@ -1,0 +1,243 @@
+"""Stand-in ends of the streamer for tests and benchmarks, run as separate processes.
+
+``python -m services.streamer.probe ROLE [options]``:
+
+* ``sensor``: publish ``sensor.bodies`` from a skeleton file (the sensor's skeleton-file reader)
+  at its recorded rate, looping, each message stamped with the wall clock at publish.
+* ``rigger``: publish a body model on ``scan.body`` (latched): the MakeHuman demo person
+  (bodycast.makehuman), skinned to the 25 Kinect joints, with a texture.
+* ``fanout``: ``--count`` receivers of net.skeleton in one process (bench fanout).
+* ``receiver``: subscribe ``net.scan`` and ``net.skeleton``, decode both (bodycast.scancodec,
+  bodycast.skelcodec) and write a JSON report: when the scan decoded, when the first pose was
+  animated after it, and per skeleton frame the latency from the sensor's stamp to the decoded
+  pose (same clock: one host, or network namespaces of one host).
+
+CURVE for the receiver: ``--curve-secret`` (its pair) and ``--curve-server`` (streamer's key).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from types import SimpleNamespace
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import zmq
+
+from bodycast import keys, scancodec, skelcodec
+from bodycast.bus import Bus
+from bodycast.drops import DropCounter
+from bodycast.model import BodyModel
+from bodycast.skeleton import JOINTS
+
+
+def demo_body_model(scan_id: int = 1, texture_px: int = 1024, quality: int = 95) -> BodyModel:
+    """The MakeHuman person as a BodyModel: (13380, 3) float32 metres, 25-joint skin weights
+    (each MPFB bone's weight moved to the nearest Kinect joint, top 4), a painted texture JPEG."""
+    import cv2
+
+    from bodycast import makehuman
+    p = makehuman.load()
+    kj = np.array([p.kinect_map[n][1] for n in JOINTS], np.float32)
+    bone_k = np.argmin(np.linalg.norm(p.bone_heads[:, None] - kj[None], axis=2), 1)
+    W = np.zeros((len(p.vertices), 25))
+    rows = np.arange(len(W))
+    for c in range(4):
+        np.add.at(W, (rows, bone_k[p.skin_joints[:, c]]), p.skin_weights[:, c])
+    top = np.argsort(-W, 1)[:, :4]
+    tw = np.take_along_axis(W, top, 1)
+    tw /= tw.sum(1, keepdims=True)
+    tex = p.texture(texture_px)
+    # a little texture detail (fabric noise) so the JPEG is not unrealistically small
+    rng = np.random.default_rng(scan_id)
+    tex = np.clip(tex.astype(np.int16) + rng.integers(-6, 7, tex.shape), 0, 255).astype(np.uint8)
+    jpg = cv2.imencode(".jpg", tex[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])[1].tobytes()
+    return BodyModel(scan_id=scan_id, method="skin", vertices_m=p.vertices, faces=p.faces, uv=p.uv,
+                     texture_jpeg=jpg, joints_m=kj, bind_rotation_xyzw=np.tile([0, 0, 0, 1.0], (25, 1)).astype(np.float32),
+                     skin_joints=top.astype(np.uint8), skin_weights=tw.astype(np.float32))
+
+
+def _sensor(a) -> int:
+    from bodycast.cli.bench_skeleton import load_recording
+    frames = load_recording(a.input)
+    bus = Bus("sensor")
+    pub = bus.publisher("sensor.bodies")
+    time.sleep(a.warmup_s)
+    period = 1.0 / a.rate_hz
+    n, t_next = 0, time.perf_counter()
+    end = time.monotonic() + a.duration_s if a.duration_s > 0 else float("inf")
+    while (a.frames <= 0 or n < a.frames) and time.monotonic() < end:
+        _, bodies = frames[n % len(frames)]
+        pub.publish({"bodies": bodies}, seq=n, stamp_ns=time.time_ns())
+        n += 1
+        bus.poll(0)
+        t_next += period
+        while (left := t_next - time.perf_counter()) > 0:
+            bus.poll(min(left, 0.005) * 1000)
+    time.sleep(0.3)
+    bus.close()
+    print(json.dumps({"sent": n}))
+    return 0
+
+
+def _rigger(a) -> int:
+    model = demo_body_model(a.scan_id, a.texture_px)
+    bus = Bus("rigger")
+    pub = bus.publisher("scan.body")
+    time.sleep(a.warmup_s)
+    t0 = time.time_ns()
+    n = pub.publish(model.to_msg(), seq=a.scan_id, stamp_ns=t0)
+    print(json.dumps({"published_wall_ns": t0, "scan_id": a.scan_id, "bytes": n}), flush=True)
+    end = time.monotonic() + a.duration_s
+    while time.monotonic() < end:
+        bus.poll(50)
+    bus.close()
+    return 0
+
+
+def _receiver(a) -> int:
+    hook = None
+    if a.curve_secret:
+        hook, _ = keys.from_config(SimpleNamespace(curve_secret=a.curve_secret, curve_server=a.curve_server),
+                                   zmq.Context.instance(), "receiver", "client")
+    bus = Bus("viewer", hook=skelcodec.receiver_hook(hook, a.rcvbuf))
+    bus.subscribe("net.scan")
+    skelcodec.subscribe(bus, two_paths=not a.one_path)
+    dec = skelcodec.Decoder()
+    drops = DropCounter()
+    rep = {"scan_decoded_wall_ns": None, "scan_id": None, "scan_bytes": None, "first_pose_wall_ns": None,
+           "latency_ms": [], "hop_ms": [], "decode_ms": [], "stamp_ns": [], "decoded": 0, "payload_bytes": 0,
+           "seqs": []}
+    end = time.monotonic() + a.duration_s
+    model = None
+    pool = ThreadPoolExecutor(1)  # the scan decodes off the loop (DracoPy releases the GIL)
+    job = None
+
+    def decode_scan(codec_name, payload, scan_id):
+        mdl = scancodec.decode(codec_name, payload, scan_id)
+        return mdl, time.time_ns(), len(payload)
+
+    while time.monotonic() < end and (a.frames <= 0 or rep["decoded"] < a.frames):
+        if job is not None and job.done():
+            try:
+                model, t_done, nbytes = job.result()
+                rep["scan_decoded_wall_ns"], rep["scan_id"], rep["scan_bytes"] = t_done, model.scan_id, nbytes
+                rep["first_pose_wall_ns"] = None
+            except scancodec.ScanCodecError as e:
+                drops.drop("net.scan", e.reason, e.detail)
+            job = None
+        for m in bus.poll(5 if job is not None else 20):
+            if m.topic == "net.scan":
+                job = pool.submit(decode_scan, m["codec"], m["payload"], m["scan_id"])
+            else:
+                try:
+                    d = dec.decode(m["payload"])
+                except skelcodec.CorruptFrame as e:
+                    drops.drop("net.skeleton", e.reason, e.detail)
+                    continue
+                if d is None or d.get("gone"):
+                    continue
+                now = time.time_ns()
+                rep["decoded"] += 1
+                rep["payload_bytes"] += len(m["payload"])
+                rep["latency_ms"].append((now - m.header["stamp_ns"]) / 1e6)
+                rep["hop_ms"].append((m.recv_wall_ns - m.transport["wall_ns"]) / 1e6)
+                rep["decode_ms"].append((now - m.recv_wall_ns) / 1e6)
+                rep["stamp_ns"].append(m.header["stamp_ns"])
+                rep["seqs"].append(m.header["seq"])
+                if model is not None and rep["first_pose_wall_ns"] is None:
+                    rep["first_pose_wall_ns"] = now
+    pool.shutdown(wait=False)
+    rep["waiting"] = dict(dec.waiting)
+    rep["drops"] = {}
+    for src in (bus.drops.by_reason(), drops.by_reason()):  # bus (envelope) and codec reasons
+        for topic, reasons in src.items():
+            rep["drops"].setdefault(topic, {}).update(reasons)
+    rep["gaps"] = {k: s.gaps for k, s in bus.stats.items()}
+    bus.close()
+    txt = json.dumps(rep)
+    if a.out:
+        with open(a.out, "w") as f:
+            f.write(txt)
+    else:
+        print(txt)
+    return 0
+
+
+def _fanout(a) -> int:
+    """``count`` receivers in one process (one Bus each), reporting per-frame delivery latency."""
+    buses, subs = [], {}
+    poller = zmq.Poller()
+    for i in range(a.count):
+        b = Bus("viewer", hook=skelcodec.receiver_hook())
+        s = skelcodec.subscribe(b, two_paths=not a.one_path)
+        buses.append(b)
+        subs[s.sock] = (i, s)
+        poller.register(s.sock, zmq.POLLIN)
+    print("ready", flush=True)
+    seen = [set() for _ in buses]
+    lat: list[float] = []
+    bad = 0
+    dec = skelcodec.Decoder()
+    end = time.monotonic() + a.duration_s
+    while time.monotonic() < end and min(len(x) for x in seen) < a.frames:
+        for sock, _ in poller.poll(20):
+            i, s = subs[sock]
+            for m in s.read():
+                now = m.recv_wall_ns  # when the bus took it off the socket
+                try:
+                    if i == 0:
+                        dec.decode(m["payload"])
+                    else:
+                        skelcodec.peek(m["payload"])
+                except skelcodec.CorruptFrame:
+                    bad += 1
+                    continue
+                seen[i].add(m.header["seq"])
+                lat.append((now - m.header["stamp_ns"]) / 1e6)
+    rep = {"receivers": a.count, "received": [len(x) for x in seen], "latency_ms": lat, "corrupt": bad,
+           "duplicates": sum(b.stats["net.skeleton"].duplicates for b in buses)}
+    for b in buses:
+        b.close()
+    with open(a.out, "w") as f:
+        json.dump(rep, f)
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m services.streamer.probe")
+    sub = p.add_subparsers(dest="role", required=True)
+    s = sub.add_parser("sensor")
+    s.add_argument("--input", required=True)
+    s.add_argument("--rate-hz", type=float, default=30.0)
+    s.add_argument("--frames", type=int, default=0)
+    s.add_argument("--duration-s", type=float, default=0)
+    s.add_argument("--warmup-s", type=float, default=0.5)
+    r = sub.add_parser("rigger")
+    r.add_argument("--scan-id", type=int, default=1)
+    r.add_argument("--texture-px", type=int, default=1024)
+    r.add_argument("--duration-s", type=float, default=10)
+    r.add_argument("--warmup-s", type=float, default=0.5)
+    v = sub.add_parser("receiver")
+    v.add_argument("--frames", type=int, default=0)
+    v.add_argument("--duration-s", type=float, default=10)
+    v.add_argument("--out", default="")
+    v.add_argument("--curve-secret", default="")
+    v.add_argument("--curve-server", default="")
+    v.add_argument("--rcvbuf", type=int, default=skelcodec.RECEIVER_RCVBUF, help="SO_RCVBUF of its sockets (0 = default)")
+    v.add_argument("--one-path", action="store_true", help="connect net.skeleton's main endpoint only")
+    f = sub.add_parser("fanout")
+    f.add_argument("--count", type=int, default=25)
+    f.add_argument("--frames", type=int, default=300)
+    f.add_argument("--duration-s", type=float, default=30)
+    f.add_argument("--out", required=True)
+    f.add_argument("--one-path", action="store_true")
+    a = p.parse_args(argv)
+    return {"sensor": _sensor, "rigger": _rigger, "receiver": _receiver, "fanout": _fanout}[a.role](a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""Heads-up display figures: render fps, skeleton latency, skeleton kbit/s, frames lost, scan.
+
+:class:`HudStats` is fed by the loop (plain numbers, no rendering) and :meth:`HudStats.lines`
+gives the text the renderer draws (toggle with ``h``).
+
+* render fps: frames drawn in the last second;
+* skeleton latency: receive time minus the frame's header ``stamp_ns`` (sensor capture, wall
+  clock; needs synchronised clocks across hosts), median of the last 30 frames; the jitter
+  buffer's delay is added on screen as "+ buffer";
+* skeleton kbit/s: serialized bytes of skeleton messages received in the last second;
+* frames lost: transport sequence gaps + frames the decoder could not use (gap until keyframe) +
+  frames dropped late by the jitter buffer;
+* scan: id, vertices, triangles, and the size of the scan message that brought it.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+
+class HudStats:
+    def __init__(self, window_s: float = 1.0):
+        self.window_s = window_s
+        self._render: deque = deque()
+        self._skel: deque = deque()  # (mono, nbytes)
+        self._lat: deque = deque(maxlen=30)
+        self.lost = 0
+        self.scan_line = "scan: none"
+        self.buffer_ms = 0.0
+        self.method = ""
+
+    def on_render(self, now: float) -> None:
+        self._render.append(now)
+        while self._render and self._render[0] < now - self.window_s:
+            self._render.popleft()
+
+    def on_skeleton(self, nbytes: int, latency_ms: float | None, now: float) -> None:
+        self._skel.append((now, int(nbytes)))
+        if latency_ms is not None and np.isfinite(latency_ms):
+            self._lat.append(float(latency_ms))
+        self._trim(now)
+
+    def _trim(self, now):
+        while self._skel and self._skel[0][0] < now - self.window_s:
+            self._skel.popleft()
+
+    def on_scan(self, scan_id: int, n_vertices: int, n_faces: int, nbytes: int) -> None:
+        self.scan_line = f"scan {scan_id}: {n_vertices} vertices, {n_faces} triangles, {nbytes / 1000:.0f} kB"
+
+    def fps(self, now: float) -> float:
+        r = [t for t in self._render if t >= now - self.window_s]
+        return len(r) / self.window_s
+
+    def kbit_s(self, now: float) -> float:
+        self._trim(now)
+        return sum(n for _, n in self._skel) * 8 / 1000 / self.window_s
+
+    def latency_ms(self) -> float | None:
+        return float(np.median(self._lat)) if self._lat else None
+
+    def lines(self, now: float) -> list[str]:
+        lat = self.latency_ms()
+        lat_s = "-" if lat is None else f"{lat:.1f} ms"
+        if lat is not None and self.buffer_ms:
+            lat_s += f" + {self.buffer_ms:.0f} ms buffer"
+        return [f"render {self.fps(now):.0f} fps" + (f"  ({self.method})" if self.method else ""),
+                f"skeleton latency {lat_s}", f"skeleton {self.kbit_s(now):.1f} kbit/s",
+                f"frames lost {self.lost}", self.scan_line]

@@ -1,0 +1,310 @@
+"""pyvista/VTK scene: the room, the animated person (textured, smooth-shaded), texts; on a desktop
+window or offscreen (EGL / llvmpipe, no display needed).
+
+Speed (llvmpipe is a CPU rasteriser): no multisampling, no shadows, four lights, the person's
+points and normals are written straight into the VTK arrays (no new meshes per frame), texts
+are corner annotations.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bodycast.camera import Intrinsics
+
+from .room import Room
+
+BACKGROUND = (0.16, 0.17, 0.2)
+SKIN_GREY = (0.8, 0.72, 0.66)
+
+
+def _pv():
+    import pyvista as pv
+    return pv
+
+
+def texture_from_jpeg(jpeg: bytes):
+    """JPEG bytes -> pyvista Texture (None when empty or undecodable)."""
+    if not jpeg:
+        return None
+    import cv2
+    img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        return None
+    # tex coords are t = 1 - v (glTF v runs down from the top row; pyvista keeps row 0 at t = 1)
+    return _pv().Texture(np.ascontiguousarray(img[:, :, ::-1]))
+
+
+def polydata(vertices, faces, uv=None, normals=None):
+    """A PolyData with float32 points, triangles, optional tex coords (glTF uv) and normals."""
+    pv = _pv()
+    f = np.asarray(faces, np.int64)
+    cells = np.empty((len(f), 4), np.int64)
+    cells[:, 0] = 3
+    cells[:, 1:] = f
+    mesh = pv.PolyData(np.ascontiguousarray(vertices, np.float32), cells.ravel())
+    if uv is not None and len(uv) == len(vertices):
+        uvt = np.asarray(uv, np.float32).copy()
+        uvt[:, 1] = 1.0 - uvt[:, 1]
+        mesh.active_texture_coordinates = uvt
+    if normals is not None:
+        mesh.point_data["Normals"] = np.ascontiguousarray(normals, np.float32)
+        mesh.point_data.active_normals_name = "Normals"
+    return mesh
+
+
+class PersonActor:
+    """One body model in the scene; ``update`` writes posed vertices / normals in place."""
+
+    def __init__(self, plotter, model, vertices, normals, subplot=None):
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        self.model = model
+        self.mesh = polydata(vertices, model.faces, model.uv, normals)
+        tex = texture_from_jpeg(model.texture_jpeg)
+        kw = dict(texture=tex) if tex is not None and self.mesh.active_texture_coordinates is not None else dict(
+            color=SKIN_GREY)
+        self.actor = plotter.add_mesh(self.mesh, smooth_shading=False, ambient=0.28, diffuse=0.75, specular=0.06,
+                                      specular_power=12, reset_camera=False, copy_mesh=False, **kw)
+        self.actor.prop.interpolation = "gouraud"
+        self.points = vtk_to_numpy(self.mesh.GetPoints().GetData())
+        self.normals = vtk_to_numpy(self.mesh.GetPointData().GetNormals())
+        self.plotter = plotter
+        self._opacity = 1.0
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) float32 views of the VTK points and normals (write, then call :meth:`modified`)."""
+        return self.points, self.normals
+
+    def modified(self) -> None:
+        self.mesh.GetPoints().Modified()
+        self.mesh.GetPointData().GetNormals().Modified()
+        self.mesh.Modified()
+
+    def update(self, vertices, normals) -> None:
+        self.points[:] = vertices
+        self.normals[:] = normals
+        self.modified()
+
+    def set_opacity(self, a: float) -> None:
+        a = float(min(max(a, 0.0), 1.0))
+        if a != self._opacity:  # (setting it re-sorts the render passes)
+            self.actor.GetProperty().SetOpacity(a)
+            self.actor.SetVisibility(a > 0.003)
+            self._opacity = a
+
+    def remove(self) -> None:
+        self.plotter.remove_actor(self.actor, render=False)
+
+
+def _soft_light(p: np.ndarray, room: Room) -> np.ndarray:
+    """(M, 3) points -> (M,) brightness: a soft ceiling light over the room centre, darker corners."""
+    x0, x1, y0, y1, z0, z1 = room.bounds
+    light = np.array([room.center_x, y1 + 0.6, room.center_z])
+    dist = np.linalg.norm(p - light, axis=1)
+    shade = 0.55 + 0.45 * np.clip(1.6 / (0.6 + dist) ** 1.2, 0, 1)
+    edge = np.minimum.reduce([p[:, 0] - x0, x1 - p[:, 0], p[:, 2] - z0, z1 - p[:, 2]])
+    return shade * (1 - 0.25 * np.exp(-np.maximum(edge, 0) / 0.35))
+
+
+def soft_lit_quad(quad: np.ndarray, room: Room, name: str, cell_m: float = 0.25):
+    """A room surface as a grid of quads with baked (unlit) colours: soft light, floor in 0.5 m
+    tiles (cell colours), walls with a darker band where they meet the floor (point colours)."""
+    pv = _pv()
+    a, b, c, d = (np.asarray(p, np.float64) for p in quad)
+    ns = max(1, int(round(np.linalg.norm(d - a) / cell_m)))
+    nt = max(1, int(round(np.linalg.norm(b - a) / cell_m)))
+    s, t = np.meshgrid(np.linspace(0, 1, ns + 1), np.linspace(0, 1, nt + 1), indexing="ij")
+    pts = (a * ((1 - s) * (1 - t))[..., None] + b * ((1 - s) * t)[..., None] + c * (s * t)[..., None]
+           + d * (s * (1 - t))[..., None]).reshape(-1, 3)
+    ij = np.arange((ns + 1) * (nt + 1)).reshape(ns + 1, nt + 1)
+    q = np.stack([ij[:-1, :-1], ij[:-1, 1:], ij[1:, 1:], ij[1:, :-1]], -1).reshape(-1, 4)
+    mesh = pv.PolyData(pts.astype(np.float32), np.concatenate([np.full((len(q), 1), 4), q], 1).ravel())
+    x0, x1, y0, y1, z0, z1 = room.bounds
+    if name == "floor":
+        cc = pts[q].mean(1)
+        tile = (np.floor((cc[:, 0] - x0) / 0.5) + np.floor((cc[:, 2] - z0) / 0.5)) % 2
+        base = np.where(tile[:, None] == 1, [0.74, 0.71, 0.66], [0.60, 0.57, 0.53])
+        mesh.cell_data["rgb"] = np.clip(base * _soft_light(cc, room)[:, None] * 255, 0, 255).astype(np.uint8)
+    else:
+        base = np.array([0.62, 0.67, 0.73]) if name == "wall_far" else np.array([0.78, 0.76, 0.72])
+        sh = _soft_light(pts, room) * (1 - 0.18 * np.exp(-(pts[:, 1] - y0) / 0.25))
+        mesh.point_data["rgb"] = np.clip(base * sh[:, None] * 255, 0, 255).astype(np.uint8)
+    return mesh
+
+
+class Renderer:
+    """The viewer's window (or offscreen buffer). ``compare``: two side-by-side views (the live raw
+    mesh left, the animated model right) sharing one camera."""
+
+    def __init__(self, size=(1280, 720), off_screen=True, compare=False, room: Room | None = None,
+                 hud=True, background=BACKGROUND):
+        pv = _pv()
+        self.size = tuple(int(s) for s in size)
+        self.compare = compare
+        shape = (1, 2) if compare else (1, 1)
+        theme = pv.themes.Theme()
+        theme.multi_samples = 0  # MSAA x8 (pyvista's default) makes llvmpipe ~10x slower
+        theme.anti_aliasing = None
+        self.plotter = pl = pv.Plotter(off_screen=off_screen, window_size=list(self.size), shape=shape,
+                                       border=False, lighting="none", theme=theme)
+        pl.set_background(background)
+        self.views = [(0, 0), (0, 1)] if compare else [(0, 0)]
+        self.corner = {}
+        self.center = {}
+        for view in self.views:
+            pl.subplot(*view)
+            self.corner[view] = self._corner_text(pl)
+            self.center[view] = self._center_text(pl)
+        if compare:
+            pl.link_views()
+        self.room = None
+        self._room_actors = []
+        if room is not None:
+            self.set_room(room)
+        self.hud_visible = hud
+        self.person: dict = {}  # (view, scan_id) -> PersonActor
+        self.raw_actor = None
+        self._raw_mesh = None
+        self._grab = None
+
+    # -- texts
+    @staticmethod
+    def _corner_text(pl):
+        import vtkmodules.vtkRenderingAnnotation as ann
+        c = ann.vtkCornerAnnotation()
+        c.SetMaximumFontSize(18)
+        c.SetLinearFontScaleFactor(2)
+        c.SetNonlinearFontScaleFactor(1)
+        c.GetTextProperty().SetColor(0.92, 0.92, 0.92)
+        c.GetTextProperty().SetFontFamilyToCourier()
+        pl.renderer.AddViewProp(c)
+        return c
+
+    @staticmethod
+    def _center_text(pl):
+        import vtkmodules.vtkRenderingCore as rc
+        t = rc.vtkTextActor()
+        p = t.GetTextProperty()
+        p.SetFontSize(26)
+        p.SetColor(1.0, 0.86, 0.45)
+        p.SetJustificationToCentered()
+        p.SetVerticalJustificationToCentered()
+        p.BoldOn()
+        t.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+        t.SetPosition(0.5, 0.88)
+        pl.renderer.AddViewProp(t)
+        return t
+
+    def set_texts(self, message: str = "", hud_lines=(), title: str | None = None) -> None:
+        for view in self.views:
+            self.center[view].SetInput(message)
+            c = self.corner[view]
+            c.SetText(3, "\n".join(hud_lines) if (self.hud_visible and view == self.views[-1]) else "")
+            if self.compare:
+                c.SetText(2, ("live raw mesh (scan.view)" if view == (0, 0) else "animated body model"))
+            elif title is not None:
+                c.SetText(2, title)
+
+    # -- scene
+    def set_room(self, room: Room) -> None:
+        """Floor and walls, unlit (CPU fill rate): their soft light is baked into vertex colours."""
+        self.room = room
+        for a in self._room_actors:
+            self.plotter.remove_actor(a, render=False)
+        self._room_actors = []
+        for view in self.views:
+            self.plotter.subplot(*view)
+            self.plotter.renderer.remove_all_lights()
+            for name, quad in room.surfaces().items():
+                mesh = soft_lit_quad(quad, room, name)
+                self._room_actors.append(self.plotter.add_mesh(mesh, scalars="rgb", rgb=True, lighting=False,
+                                                               reset_camera=False, show_scalar_bar=False))
+            self._lights(room)
+
+    def _lights(self, room: Room) -> None:
+        """A key light from above the default eye and a dim headlight fill (they light the person)."""
+        pv = _pv()
+        x0, x1, y0, y1, z0, z1 = room.bounds
+        key = pv.Light(position=(room.center_x + 0.8, y1, z0 + 0.5), focal_point=(room.center_x, y0 + 1.0, room.center_z),
+                       light_type="scene light", intensity=0.75)
+        key.positional = False
+        self.plotter.renderer.add_light(key)
+        self.plotter.renderer.add_light(pv.Light(light_type="headlight", intensity=0.35))
+
+    def set_person(self, model, vertices, normals, key=None) -> dict:
+        """Add a model (shown in the model view); returns {view: PersonActor}."""
+        view = self.views[-1]
+        self.plotter.subplot(*view)
+        a = PersonActor(self.plotter, model, vertices, normals)
+        self.person[(view, model.scan_id if key is None else key)] = a
+        return a
+
+    def remove_person(self, key) -> None:
+        a = self.person.pop((self.views[-1], key), None)
+        if a is not None:
+            a.remove()
+
+    def set_raw_mesh(self, vertices, faces, uv=None, texture_jpeg=b"") -> None:
+        """Compare mode: replace the live raw mesh (left view)."""
+        if not self.compare:
+            return
+        self.plotter.subplot(*self.views[0])
+        if self.raw_actor is not None:
+            self.plotter.remove_actor(self.raw_actor, render=False)
+        mesh = polydata(vertices, faces, uv)
+        tex = texture_from_jpeg(texture_jpeg) if uv is not None else None
+        kw = dict(texture=tex) if tex is not None else dict(color=SKIN_GREY)
+        self.raw_actor = self.plotter.add_mesh(mesh, ambient=0.3, diffuse=0.75, reset_camera=False, **kw)
+        self._raw_mesh = mesh
+
+    # -- camera and output
+    def set_camera(self, position, focal_point, view_up=(0, 1, 0), view_angle_deg: float = 50.0) -> None:
+        for view in self.views:
+            self.plotter.subplot(*view)
+            cam = self.plotter.renderer.GetActiveCamera()
+            cam.SetPosition(*position)
+            cam.SetFocalPoint(*focal_point)
+            cam.SetViewUp(*view_up)
+            cam.SetViewAngle(view_angle_deg)
+            cam.SetWindowCenter(0.0, 0.0)
+            self.plotter.renderer.camera_set = True  # pyvista: do not reset it on the first render
+            self.plotter.renderer.ResetCameraClippingRange()
+
+    def set_intrinsics_camera(self, intr: Intrinsics) -> None:
+        """Look through a Kinect-convention camera at the origin (+Z forward, +Y up) with these
+        intrinsics; :meth:`image` then returns the mirrored image the sensor would give when
+        ``mirror=True``. The window must be intr.width_px x intr.height_px."""
+        W, H = intr.width_px, intr.height_px
+        self.set_camera((0, 0, 0), (0, 0, 1), (0, 1, 0), math.degrees(2 * math.atan(H / 2 / intr.fy_px)))
+        cam = self.plotter.renderer.GetActiveCamera()
+        # principal point: VTK's image is the sensor's mirrored horizontally (u_vtk = W - 1 - u)
+        cam.SetWindowCenter(2 * ((W - 1) / 2 - intr.cx_px) / W * -1, 2 * (intr.cy_px - (H - 1) / 2) / H)
+        self.plotter.renderer.ResetCameraClippingRange()
+
+    def render(self) -> None:
+        for view in self.views:
+            self.plotter.subplot(*view)
+            self.plotter.renderer.ResetCameraClippingRange()
+        self.plotter.render_window.Render()  # pyvista's render() is a no-op before show()
+
+    def image(self, mirror: bool = False) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the last render, top row first (mirror: flip left-right, as the
+        Kinect's image). Reads the back buffer straight into numpy (no VTK filter pipeline)."""
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        if self._grab is None:
+            from vtkmodules.vtkRenderingCore import vtkWindowToImageFilter
+            self._grab = vtkWindowToImageFilter()
+            self._grab.SetInput(self.plotter.render_window)
+            self._grab.SetInputBufferTypeToRGB()
+            self._grab.ReadFrontBufferOff()
+            self._grab.ShouldRerenderOff()
+        self._grab.Modified()
+        self._grab.Update()
+        out = self._grab.GetOutput()
+        w, h, _ = out.GetDimensions()
+        img = vtk_to_numpy(out.GetPointData().GetScalars()).reshape(h, w, 3)[::-1]
+        return np.ascontiguousarray(img[:, ::-1] if mirror else img)
+
+    def close(self) -> None:
+        self.plotter.close()

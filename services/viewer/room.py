@@ -1,0 +1,113 @@
+"""The room the person stands in, and walking around it (plain geometry, no rendering).
+
+World frame = the sensor's camera space (Kinect convention: +X sensor's left, +Y up, +Z forward,
+metres; right-handed), so the person stands where they were scanned and walks where they walk.
+The floor is at the bind model's lowest vertex; the room is ``width x depth x height`` metres,
+centred on the person's bind position.
+
+Navigation (:class:`Navigator`): an eye position, a yaw (0 = looking along +Z, from the sensor
+towards the person) and a pitch. ``walk`` moves on the floor plane along the view direction,
+``turn`` / ``look`` rotate the view, ``orbit`` swings the eye around the person (keeping them in
+view), ``reset`` goes back to the start view (in front of the person, eye 1.6 m high, 2.6 m
+away). The eye is clamped ``margin_m`` inside the walls and between floor and ceiling, so the
+viewer cannot walk through walls.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Room:
+    center_x: float
+    center_z: float
+    floor_y: float
+    width_m: float = 6.0
+    depth_m: float = 6.0
+    height_m: float = 2.8
+
+    @classmethod
+    def around(cls, vertices_m: np.ndarray, width_m=6.0, depth_m=6.0, height_m=2.8) -> "Room":
+        """A room around a bind-pose body (N, 3) metres, camera space."""
+        v = np.asarray(vertices_m)
+        c = (v.min(0) + v.max(0)) / 2
+        return cls(float(c[0]), float(c[2]), float(v[:, 1].min()), width_m, depth_m, height_m)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float, float, float]:
+        """(xmin, xmax, ymin, ymax, zmin, zmax) of the inside."""
+        return (self.center_x - self.width_m / 2, self.center_x + self.width_m / 2, self.floor_y,
+                self.floor_y + self.height_m, self.center_z - self.depth_m / 2, self.center_z + self.depth_m / 2)
+
+    def surfaces(self) -> dict:
+        """name -> (4, 3) corner points (a quad, in order around it) of the floor and the four walls."""
+        x0, x1, y0, y1, z0, z1 = self.bounds
+        return {"floor": np.array([[x0, y0, z0], [x0, y0, z1], [x1, y0, z1], [x1, y0, z0]]),
+                "wall_far": np.array([[x0, y0, z1], [x0, y1, z1], [x1, y1, z1], [x1, y0, z1]]),
+                "wall_near": np.array([[x1, y0, z0], [x1, y1, z0], [x0, y1, z0], [x0, y0, z0]]),
+                "wall_left": np.array([[x1, y0, z1], [x1, y1, z1], [x1, y1, z0], [x1, y0, z0]]),
+                "wall_right": np.array([[x0, y0, z0], [x0, y1, z0], [x0, y1, z1], [x0, y0, z1]])}
+
+
+class Navigator:
+    def __init__(self, room: Room, target=(0.0, 1.0, 2.0), margin_m: float = 0.3, start_distance_m: float = 2.6,
+                 eye_height_m: float = 1.6):
+        self.room = room
+        self.margin_m = margin_m
+        self.start_distance_m = start_distance_m
+        self.eye_height_m = eye_height_m
+        self.target = np.asarray(target, np.float64)  # the person (updated by the loop)
+        self.reset()
+
+    def reset(self) -> None:
+        t = self.target
+        self.eye = np.array([t[0], self.room.floor_y + self.eye_height_m, t[2] - self.start_distance_m])
+        self._clamp()
+        self.look_at(t + [0, 0.05, 0])
+
+    def look_at(self, p) -> None:
+        d = np.asarray(p, np.float64) - self.eye
+        self.yaw = math.atan2(d[0], d[2])
+        self.pitch = math.atan2(d[1], math.hypot(d[0], d[2]))
+
+    @property
+    def forward(self) -> np.ndarray:
+        cp = math.cos(self.pitch)
+        return np.array([math.sin(self.yaw) * cp, math.sin(self.pitch), math.cos(self.yaw) * cp])
+
+    def camera(self) -> tuple[tuple, tuple, tuple]:
+        """(position, focal point, view up) for the renderer."""
+        return tuple(self.eye), tuple(self.eye + self.forward), (0.0, 1.0, 0.0)
+
+    def walk(self, forward_m: float, right_m: float = 0.0, up_m: float = 0.0) -> None:
+        f = np.array([math.sin(self.yaw), 0.0, math.cos(self.yaw)])
+        r = np.cross(f, [0.0, 1.0, 0.0])  # right of the view direction (right-handed frame)
+        self.eye = self.eye + forward_m * f + right_m * r + [0.0, up_m, 0.0]
+        self._clamp()
+
+    def turn(self, yaw_rad: float, pitch_rad: float = 0.0) -> None:
+        self.yaw = (self.yaw + yaw_rad + math.pi) % (2 * math.pi) - math.pi
+        self.pitch = float(np.clip(self.pitch + pitch_rad, -1.3, 1.3))
+
+    def orbit(self, angle_rad: float, target=None) -> None:
+        """Swing the eye about the vertical line through the person, looking at them."""
+        t = self.target if target is None else np.asarray(target, np.float64)
+        c, s = math.cos(angle_rad), math.sin(angle_rad)
+        d = self.eye - t
+        self.eye = t + np.array([c * d[0] + s * d[2], d[1], -s * d[0] + c * d[2]])
+        self._clamp()
+        self.look_at(t + [0, 0.05, 0])
+
+    def _clamp(self) -> None:
+        x0, x1, y0, y1, z0, z1 = self.room.bounds
+        m = self.margin_m
+        self.eye = np.array([np.clip(self.eye[0], x0 + m, x1 - m), np.clip(self.eye[1], y0 + m, y1 - m),
+                             np.clip(self.eye[2], z0 + m, z1 - m)])
+
+    def inside(self) -> bool:
+        x0, x1, y0, y1, z0, z1 = self.room.bounds
+        e = self.eye
+        return x0 < e[0] < x1 and y0 < e[1] < y1 and z0 < e[2] < z1

@@ -1,0 +1,159 @@
+"""bodycast.bus over real ZeroMQ sockets on 127.0.0.1: latching, gaps, latest-only, size limits."""
+from __future__ import annotations
+
+import time
+
+import msgpack
+import pytest
+import zmq
+
+import helpers_bus as h
+from bodycast.bus import Bus
+
+BASE = 20000 + h.port_offset() % 20000
+
+
+def ep(k: int) -> str:
+    return f"tcp://127.0.0.1:{BASE + k}"
+
+
+@pytest.fixture
+def buses():
+    made = []
+
+    def make(name):
+        b = Bus(name, ctx=zmq.Context.instance())
+        made.append(b)
+        return b
+    yield make
+    for b in made:
+        b.close()
+
+
+def pump(buses_, until, timeout_s=5.0, collect=None):
+    """Poll every bus until ``until()`` is true; messages go into ``collect`` (list)."""
+    end = time.monotonic() + timeout_s
+    while not until():
+        assert time.monotonic() < end, "timed out"
+        for b in buses_:
+            got = b.poll(5)
+            if collect is not None:
+                collect.extend(got)
+
+
+def test_latched_late_joiner_gets_last_value_and_old_subscriber_sees_duplicate(buses):
+    pb, sa, sb = buses("sensor"), buses("a"), buses("b")
+    pub = pb.publisher("sensor.calibration", endpoint=ep(1))
+    for seq in range(3):
+        pub.publish(h.sample("calibration"), seq=seq)
+    early = []
+    sa.subscribe("sensor.calibration", endpoint=ep(1))
+    pump([pb, sa], lambda: early, collect=early)
+    assert [m.header["seq"] for m in early] == [2]  # only the last value, though it was sent before we joined
+    late = []
+    sb.subscribe("sensor.calibration", endpoint=ep(1))
+    pump([pb, sb], lambda: late, collect=late)
+    assert late[0].header["seq"] == 2 and late[0].fields["source"] == "synthetic"
+    # the re-send for the late joiner also reached the early subscriber: skipped as a duplicate
+    pump([pb, sa], lambda: sa.stats["sensor.calibration"].duplicates >= 1, collect=early)
+    assert len(early) == 1 and sa.drops.total() == 0
+
+
+def test_sequence_gaps_counted(buses):
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(2))
+    sub = sb.subscribe("net.skeleton", endpoint=ep(2))
+    h.wait_subscribers(pb, pub)
+    got = []
+    pub.publish(h.sample("net_skeleton"), seq=0)
+    pub.tseq += 5  # five messages "lost" on the wire
+    pub.publish(h.sample("net_skeleton"), seq=6)
+    pub.publish(h.sample("net_skeleton"), seq=7)
+    pump([pb, sb], lambda: len(got) == 3, collect=got)
+    assert sub.stats.gaps == 5
+    assert [m.transport["seq"] for m in got] == [1, 7, 8]
+
+
+def test_latest_only_keeps_only_the_newest(buses):
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(3))
+    sub = sb.subscribe("net.skeleton", endpoint=ep(3), latest_only=True)
+    h.wait_subscribers(pb, pub)
+    for seq in range(10):
+        pub.publish(h.sample("net_skeleton"), seq=seq)
+    time.sleep(0.2)  # let them all queue up at the subscriber
+    seen = []
+    end = time.monotonic() + 5
+    while not seen or seen[-1] != 9:
+        assert time.monotonic() < end
+        got = sb.poll(20)
+        assert len(got) <= 1
+        seen += [m.header["seq"] for m in got]
+    assert sub.stats.superseded >= 1
+    assert len(seen) + sub.stats.superseded == 10
+    assert seen == sorted(seen)
+
+
+def test_too_large_dropped_with_reason_and_maxmsgsize_set(buses):
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(4))
+    sub = sb.subscribe("net.skeleton", endpoint=ep(4))
+    limit = sub.topic.max_bytes
+    assert sub.sock.getsockopt(zmq.MAXMSGSIZE) == limit == 8000
+    h.wait_subscribers(pb, pub)
+    # every frame under the per-frame limit, the message over it: counted as too_large
+    body = h.encoded("net.skeleton")[0]
+    meta = msgpack.packb([100, time.monotonic_ns(), time.time_ns()])
+    pub.sock.send_multipart([b"net.skeleton", meta, body, b"x" * 5000, b"y" * 5000])
+    pump([pb, sb], lambda: sb.drops.total() > 0)
+    assert sb.drops.counts[("net.skeleton", "too_large")] == 1
+    # one frame over ZMQ_MAXMSGSIZE: libzmq cuts that connection for good; the bus counts it and
+    # reconnects, so later messages arrive again
+    pub.sock.send_multipart([b"net.skeleton", meta, b"z" * (limit + 1)])
+    pump([pb, sb], lambda: sb.drops.counts[("net.skeleton", "too_large")] == 2)
+    got = []
+    end = time.monotonic() + 5
+    while not got:
+        assert time.monotonic() < end
+        pub.publish(h.sample("net_skeleton"), seq=1)
+        for _ in range(4):
+            pb.poll(5)
+            got += sb.poll(5)
+    assert got[0].header["seq"] == 1 and len(got[0].parts[0]) < limit
+
+
+def test_publish_validates_and_subscriber_rejects_wrong_topic_frame(buses):
+    from bodycast.schema import Invalid
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(5))
+    with pytest.raises(Invalid):
+        pub.publish({"payload": 3}, seq=0)
+    sb.subscribe("net.skeleton", endpoint=ep(5))
+    h.wait_subscribers(pb, pub)
+    meta = msgpack.packb([1, 0, 0])
+    pub.sock.send_multipart([b"net.skeleton", meta])  # too few frames
+    pub.sock.send_multipart([b"net.skeleton", b"\xc1", *h.encoded("net.skeleton")])  # bad transport frame
+    pump([pb, sb], lambda: sb.drops.total() >= 2)
+    assert sb.drops.by_reason()["net.skeleton"] == {"bad_frames": 1, "bad_transport": 1}
+
+
+def test_publisher_restart_is_not_a_drop(buses):
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(6))
+    sub = sb.subscribe("net.skeleton", endpoint=ep(6))
+    h.wait_subscribers(pb, pub)
+    pub.close()
+    del pb.pubs["net.skeleton"]
+    end = time.monotonic() + 0.4  # longer than RECONNECT_GRACE_S: libzmq itself is reconnecting
+    while time.monotonic() < end:
+        sb.poll(10)
+    pub2 = pb.publisher("net.skeleton", endpoint=ep(6))
+    got = []
+    end = time.monotonic() + 5
+    while not got:
+        assert time.monotonic() < end
+        pub2.publish(h.sample("net_skeleton"), seq=3)
+        for _ in range(4):
+            pb.poll(5)
+            got += sb.poll(5)
+    assert sb.drops.total() == 0 and sub.lost_at == 0.0

@@ -1,0 +1,143 @@
+"""The real segmenter service over real sockets: a recorded synthetic session (MCAP, colour as JPEG)
+replayed by ``bodycast replay`` into ``bodycast segmenter`` gives a scan.view stream and exactly one
+automatic scan.capture; ``bodycast capture front|back|reset`` overrides it; bad frames are counted
+drops in the health report, and the service keeps running."""
+import json
+import signal
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from bodycast import codec, mcapio
+from bodycast.bus import Bus
+from bodycast.service import health_check
+from helpers_bus import port_offset, run, start, wait_subscribers
+from segmenter_data import session_frames, source
+
+OFFSET = port_offset()
+T0_NS = 1_700_000_000_000_000_000
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("seg") / "quick.mcap")
+    src = source("quick", True, False)
+    with mcapio.Writer(path) as w:
+        parts = codec.encode(codec.make_header("calibration", 0, T0_NS, "kinect_camera"), src.calibration.to_msg())
+        w.write("sensor.calibration", parts, T0_NS, T0_NS)
+        for f in session_frames("quick", True):
+            st = T0_NS + f.stamp_ns
+            log_t = st + 1_000_000
+            jpg = cv2.imencode(".jpg", f.color_bgr, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
+            msgs = {"sensor.depth": ("depth_image", {"width_px": 512, "height_px": 424, "depth_mm": f.depth_mm}),
+                    "sensor.body_index": ("body_index_image", {"width_px": 512, "height_px": 424, "body_index": f.body_index}),
+                    "sensor.color": ("color_image", {"width_px": 1920, "height_px": 1080, "encoding": "jpeg", "jpeg": jpg}),
+                    "sensor.bodies": ("bodies", {"bodies": f.bodies})}
+            for topic, (schema, fields) in msgs.items():
+                w.write(topic, codec.encode(codec.make_header(schema, f.seq, st, "kinect_camera"), fields), log_t, st)
+    return path
+
+
+@pytest.fixture
+def env(monkeypatch):
+    monkeypatch.setenv("BODYCAST_PORT_OFFSET", str(OFFSET))
+
+
+def _collect(bus, until, views, caps, stop=None):
+    while time.monotonic() < until:
+        for m in bus.poll(50):
+            if m.topic == "scan.view":
+                views.append(m)
+            elif m.topic == "scan.capture":
+                caps.append(m)
+        if stop is not None and stop():
+            return
+
+
+def test_replay_gives_views_and_one_capture_then_manual_override_and_counted_bad_frames(recording, env):
+    seg = start(["segmenter"], OFFSET)
+    bus = Bus("test")
+    try:
+        bus.subscribe("scan.view")
+        bus.subscribe("scan.capture")
+        end = time.monotonic() + 30
+        while health_check("segmenter", 0.5) is None:
+            assert seg.poll() is None, seg.stderr.read()[-3000:]
+            assert time.monotonic() < end, "segmenter did not come up"
+        rep = start(["replay", recording, "--settle", "1.0", "--hold", "1"], OFFSET)
+        views, caps = [], []
+        _collect(bus, time.monotonic() + 60, views, caps, stop=lambda: rep.poll() is not None)
+        _collect(bus, time.monotonic() + 3, views, caps)
+        assert rep.returncode == 0, rep.stderr.read()[-2000:]
+        n = len(session_frames("quick", True))
+        assert len(views) >= 0.5 * n, f"{len(views)} scan.view for {n} frames"
+        assert len(caps) == 1, f"{len(caps)} scan.capture"
+        cap = caps[0]
+        assert cap["mode"] == "auto" and cap["capture_id"] == 1
+        phases = source("quick", True, False).phases
+        tf = (cap["front"]["stamp_ns"] - T0_NS) / 1e9
+        tb = (cap["back"]["stamp_ns"] - T0_NS) / 1e9
+        assert phases[0][1] <= tf <= phases[0][2] and phases[2][1] <= tb <= phases[2][2], (tf, tb, phases)
+        v = views[-1]["view"]
+        assert v["mesh"]["vertices_m"].shape[0] > 5000 and v["mesh"]["texture_jpeg"][:2] == b"\xff\xd8"
+        # the stream is at sensor rate: views keep the sensor's seq and stamps
+        assert all(m.header["seq"] == m["view"]["seq"] for m in views)
+
+        # manual override: front replaces the auto front (a new capture with the auto back), back
+        # replaces the back, and again; each publishes a new capture
+        r = run(["capture", "front"], OFFSET)
+        assert r.returncode == 0 and "published capture 2" in r.stdout, (r.stdout, r.stderr)
+        r = run(["capture", "back", "--json"], OFFSET)
+        assert r.returncode == 0, r.stderr
+        rep_json = json.loads(r.stdout)
+        assert rep_json["published"] and rep_json["capture_id"] == 3 and rep_json["back_mode"] == "manual"
+        r = run(["capture", "back"], OFFSET)
+        assert r.returncode == 0 and "published capture 4" in r.stdout, r.stdout
+        more = []
+        _collect(bus, time.monotonic() + 5, [], more, stop=lambda: len(more) >= 3)
+        assert [m["capture_id"] for m in more] == [2, 3, 4] and all(m["mode"] == "manual" for m in more)
+        assert more[-1]["back"]["facing"] == "away" and more[-1]["front"]["facing"] == "towards"
+        assert run(["capture", "reset"], OFFSET).returncode == 0
+        st = json.loads(run(["capture", "status", "--json"], OFFSET).stdout)
+        assert st["front"] is None and st["back"] is None and not st["auto_paused"]
+
+        # bad frames over the bus: depth all zero, empty mask, no body -> no view, counted reasons
+        pubs = {t: bus.publisher(t) for t in ("sensor.depth", "sensor.body_index", "sensor.color", "sensor.bodies")}
+        for p in pubs.values():
+            wait_subscribers(bus, p)
+        f = session_frames("quick", True)[5]
+        jpg = cv2.imencode(".jpg", f.color_bgr)[1].tobytes()
+        bad = [("depth_empty", np.zeros_like(f.depth_mm), f.body_index, f.bodies),
+               ("mask_empty", f.depth_mm, np.full_like(f.body_index, 255), f.bodies),
+               ("no_body", f.depth_mm, f.body_index, [])]
+        got = []
+        for k, (reason, d, bi, bodies) in enumerate(bad):
+            seq, stamp = 5000 + k, time.time_ns()
+            pubs["sensor.depth"].publish({"width_px": 512, "height_px": 424, "depth_mm": d}, seq, stamp)
+            pubs["sensor.body_index"].publish({"width_px": 512, "height_px": 424, "body_index": bi}, seq, stamp)
+            pubs["sensor.color"].publish({"width_px": 1920, "height_px": 1080, "encoding": "jpeg", "jpeg": jpg}, seq, stamp)
+            pubs["sensor.bodies"].publish({"bodies": bodies}, seq, stamp)
+            _collect(bus, time.monotonic() + 0.5, got, [])
+        assert not [m for m in got if m["view"]["seq"] >= 5000]
+        end = time.monotonic() + 10
+        while True:
+            h = health_check("segmenter", 2.0)
+            drops = h["drops"].get("scan.view", {})
+            if all(drops.get(r, 0) >= 1 for r, *_ in bad) or time.monotonic() > end:
+                break
+            time.sleep(0.2)
+        assert all(drops.get(r, 0) >= 1 for r, *_ in bad), drops
+        assert h["segmenter"]["rejected"].get("no_body", 0) >= 1
+        assert seg.poll() is None, "the segmenter must survive bad frames"
+    finally:
+        bus.close()
+        if seg.poll() is None:
+            seg.send_signal(signal.SIGTERM)
+        try:
+            rc = seg.wait(10)
+        except Exception:
+            seg.kill()
+            rc = None
+    assert rc == 0, seg.stderr.read()[-3000:]

@@ -1,0 +1,217 @@
+"""bodycast.skelcodec on the real Kinect v2 recordings: size, error bounds, loss, corruption."""
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+import pytest
+
+from bodycast import paths, skelcodec
+from bodycast.cli.bench_skeleton import load_recording, measure
+from bodycast.skeleton import LEAVES
+
+DATA = paths.shared_data_dir() / "kinect2-skeleton"
+FILES = ["recorded_skeleton.json", "Ges01_wavehand.csv", "Ges02_balancinghands.csv", "Ges03_drawlines.csv",
+         "Ges04_comehere.csv"]
+POS_BOUND_MM = 2.0
+ROT_BOUND_DEG = 1.0
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    return {f: load_recording(DATA / f) for f in FILES}
+
+
+@pytest.fixture(scope="module")
+def kinectron(recordings):
+    return recordings["recorded_skeleton.json"]
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_real_recording_round_trip_within_bounds(recordings, name):
+    r = measure(recordings[name], keyframe_interval=30)
+    assert r["frames"] == sum(len(b) for _, b in recordings[name]) > 100
+    assert r["bytes_per_frame_mean"] <= 100, r
+    assert r["max_joint_error_mm"] <= POS_BOUND_MM, r
+    assert r["max_rotation_error_deg"] <= ROT_BOUND_DEG, r
+    if name.endswith(".json"):
+        assert r["max_rotation_error_deg"] > 0  # orientations really coded
+
+
+def test_decoded_fields_match_input(kinectron):
+    enc, dec = skelcodec.Encoder(10), skelcodec.Decoder()
+    for i, (stamp, bodies) in enumerate(kinectron[:40]):
+        b = bodies[0]
+        d = dec.decode(enc.encode(b, stamp))
+        assert d["body_id"] == d["body_number"] == b["body_number"]
+        assert d["tracking_id"] == b["tracking_id"]
+        assert d["stamp_ns"] == stamp // 1000 * 1000
+        assert d["seq"] == i and d["keyframe"] == (i % 10 == 0)
+        assert d["has_orientation"] and not d["gone"]
+        assert d["position_m"].dtype == np.float32 and d["position_m"].shape == (25, 3)
+        assert d["orientation_xyzw"].dtype == np.float32 and d["orientation_xyzw"].shape == (25, 4)
+        np.testing.assert_array_equal(d["tracking_state"], b["tracking_state"])
+        # leaf joints keep their zero quaternions
+        assert not d["orientation_xyzw"][list(LEAVES)].any()
+        assert np.allclose(np.linalg.norm(d["orientation_xyzw"][[j for j in range(25) if j not in LEAVES]], axis=1), 1, atol=1e-5)
+
+
+def test_tracking_state_changes_are_sent(recordings):
+    frames = recordings["Ges01_wavehand.csv"]
+    states = {tuple(b[0]["tracking_state"]) for _, b in frames}
+    enc, dec = skelcodec.Encoder(1000), skelcodec.Decoder()
+    for stamp, bodies in frames:
+        np.testing.assert_array_equal(dec.decode(enc.encode(bodies[0], stamp))["tracking_state"], bodies[0]["tracking_state"])
+    assert len(states) >= 1
+
+
+def test_q_and_minus_q_give_the_same_frame(kinectron):
+    stamp, bodies = kinectron[5]
+    b = dict(bodies[0])
+    neg = dict(b, orientation_xyzw=-b["orientation_xyzw"])
+    assert skelcodec.Encoder().encode(b, stamp) == skelcodec.Encoder().encode(neg, stamp)
+
+
+def test_rotation_bound_holds_for_random_and_flipping_rotations():
+    """Worst cases: uniform random rotations, angles near 180 deg, and 176-deg Kinect-like flips."""
+    rng = np.random.default_rng(3)
+    enc, dec = skelcodec.Encoder(7), skelcodec.Decoder()
+    base = {"body_number": 2, "tracking_id": 9, "tracking_state": np.full(25, 2, np.uint8), "has_orientation": True}
+    worst = 0.0
+    q = rng.normal(size=(25, 4))
+    for t in range(200):
+        if t % 3 == 0:
+            q = rng.normal(size=(25, 4))  # anything
+        elif t % 3 == 1:  # near 180 deg about a random axis
+            ax = rng.normal(size=(25, 3))
+            ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+            ang = np.radians(rng.uniform(178, 180, (25, 1)))
+            q = np.concatenate([ax * np.sin(ang / 2), np.cos(ang / 2)], 1)
+        else:  # flip of 176 deg from the last frame
+            ax = rng.normal(size=(25, 3))
+            ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+            r = np.concatenate([ax * np.sin(np.radians(88)), np.full((25, 1), np.cos(np.radians(88)))], 1)
+            q = skelcodec.qmul(q / np.linalg.norm(q, axis=1, keepdims=True), r)
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        qs = q.copy()
+        qs[list(LEAVES)] = 0
+        body = dict(base, position_m=rng.normal(scale=0.5, size=(25, 3)).astype(np.float32) + [0, 0, 2.5],
+                    orientation_xyzw=qs.astype(np.float32))
+        d = dec.decode(enc.encode(body, 1_000_000_000 + t * 33_333_333))
+        pe, re = skelcodec.max_errors(body, d)
+        assert pe <= POS_BOUND_MM
+        worst = max(worst, re)
+    assert worst <= ROT_BOUND_DEG
+    assert worst > 0.3  # the lattice really is ~1 deg
+
+
+def test_positions_only_source(recordings):
+    stamp, bodies = recordings["Ges02_balancinghands.csv"][0]
+    assert not bodies[0]["has_orientation"]
+    d = skelcodec.Decoder().decode(skelcodec.Encoder().encode(bodies[0], stamp))
+    assert not d["has_orientation"] and not d["orientation_xyzw"].any()
+
+
+def _stream(frames, interval, bodies_key=0):
+    enc = skelcodec.Encoder(interval)
+    return [enc.encode(b[bodies_key], s) for s, b in frames]
+
+
+def test_resync_after_loss_within_one_keyframe_interval(kinectron):
+    n = 10
+    payloads = _stream(kinectron[:80], n)
+    dec = skelcodec.Decoder()
+    out = []
+    for i, p in enumerate(payloads):
+        if i in (13, 14, 47):  # injected loss
+            continue
+        out.append((i, dec.decode(p)))
+    got = {i for i, d in out if d is not None}
+    # frames 15..19 cannot be decoded (no reference), 20 is a keyframe and resyncs
+    assert got >= set(range(0, 13)) | set(range(20, 47)) | set(range(50, 80))
+    assert not got & (set(range(15, 20)) | {48, 49})
+    assert dec.waiting["gap"] == 2
+    for i, d in out:
+        if d is not None:
+            assert d["seq"] == i
+            pe, re = skelcodec.max_errors(kinectron[i][1][0], d)
+            assert pe <= POS_BOUND_MM and re <= ROT_BOUND_DEG
+
+
+def test_late_joiner_waits_for_a_keyframe(kinectron):
+    payloads = _stream(kinectron[:40], 15)
+    dec = skelcodec.Decoder()
+    res = [dec.decode(p) for p in payloads[4:]]
+    first = next(i for i, d in enumerate(res) if d is not None) + 4
+    assert first == 15 and res[first - 4]["keyframe"]
+    assert dec.waiting["no_keyframe"] == 11
+    assert all(d is not None for d in res[first - 4:])
+
+
+def test_duplicates_and_reordered_frames_do_not_break_the_stream(kinectron):
+    payloads = _stream(kinectron[:12], 30)
+    dec = skelcodec.Decoder()
+    assert dec.decode(payloads[0]) is not None
+    assert dec.decode(payloads[1]) is not None
+    assert dec.decode(payloads[1]) is None and dec.waiting["duplicate"] == 1
+    assert dec.decode(payloads[2]) is not None
+
+
+def test_several_bodies_and_gone_frames(kinectron):
+    enc, dec = skelcodec.Encoder(5), skelcodec.Decoder()
+    a = kinectron[0][1][0]
+    seen = {}
+    for t, (stamp, bodies) in enumerate(kinectron[:30]):
+        b0 = dict(bodies[0], body_number=0)
+        b5 = dict(bodies[0], body_number=5, tracking_id=77,
+                  position_m=(bodies[0]["position_m"] + np.float32([0.8, 0, 0.3])).astype(np.float32))
+        present = [b0, b5] if t < 20 else [b0]
+        for p in enc.encode_all(present, stamp):
+            d = dec.decode(p)
+            seen.setdefault(d["body_id"], []).append(d)
+    assert len(seen[0]) == 30 and len(seen[5]) == 21
+    assert seen[5][-1]["gone"] and not any(d["gone"] for d in seen[5][:-1])
+    assert seen[5][0]["tracking_id"] == 77
+    np.testing.assert_allclose(seen[5][3]["position_m"], kinectron[3][1][0]["position_m"] + np.float32([0.8, 0, 0.3]), atol=0.002)
+    assert a is not None
+    with pytest.raises(ValueError):
+        enc.encode(dict(a, body_number=6), 0)
+
+
+def test_corrupt_and_truncated_payloads_raise_counted_reasons(kinectron):
+    payloads = _stream(kinectron[:60], 10)
+    rng = np.random.default_rng(1)
+    reasons = {}
+    for i in range(600):
+        p = bytearray(payloads[i % len(payloads)])
+        kind = i % 4
+        if kind == 0:
+            p = p[: rng.integers(0, len(p))]
+        elif kind == 1:
+            p[rng.integers(0, len(p))] ^= 1 << int(rng.integers(0, 8))
+        elif kind == 2:  # valid CRC over garbage: exercises the parser itself
+            body = bytearray(p[:-2])
+            for _ in range(3):
+                body[rng.integers(1, len(body))] = rng.integers(0, 256)
+            crc = zlib.crc32(body) & 0xFFFF
+            p = body + bytes([crc & 0xFF, crc >> 8])
+        else:  # truncated with a recomputed CRC
+            body = bytearray(p[: max(4, len(p) - 2 - int(rng.integers(1, 10)))])
+            crc = zlib.crc32(body) & 0xFFFF
+            p = body + bytes([crc & 0xFF, crc >> 8])
+        dec = skelcodec.Decoder()
+        if kind >= 2:
+            dec.decode(payloads[(i % len(payloads)) // 10 * 10])  # give it a keyframe to predict from
+        try:
+            dec.decode(bytes(p))
+        except skelcodec.CorruptFrame as e:
+            reasons[e.reason] = reasons.get(e.reason, 0) + 1
+    assert reasons.get("truncated", 0) > 0 and reasons.get("bad_crc", 0) > 100
+    assert set(reasons) <= {"truncated", "bad_magic", "bad_crc", "bad_body_id", "bad_bitstream"}
+
+
+def test_peek_reads_the_header(kinectron):
+    p = _stream(kinectron[:3], 30)
+    h = skelcodec.peek(p[0])
+    assert h == {"body_id": 0, "seq": 0, "keyframe": True, "gone": False, "has_orientation": True}
+    assert skelcodec.peek(p[2])["seq"] == 2 and not skelcodec.peek(p[2])["keyframe"]

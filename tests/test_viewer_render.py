@@ -1,0 +1,118 @@
+"""Rendering: a headless screenshot of a known pose against the synthetic sensor's ground-truth
+body mask (IoU), the room view, compare mode."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from services.viewer.animate import vertex_normals
+from services.viewer.app import Viewer
+from services.viewer.demo_model import makehuman_model
+from services.viewer.render import Renderer
+
+
+def _msg(topic, fields, stamp_ns=0, seq=0):
+    return SimpleNamespace(topic=topic, fields=fields, header={"stamp_ns": stamp_ns, "seq": seq}, nbytes=100,
+                           recv_wall_ns=0)
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    from services.sensor.synthetic import SyntheticSource
+    src = SyntheticSource(session="quick", imperfections=False, truth=True, gait="procedural")
+    return src, {k: src.frame(k, truth_faces=True) for k in (15, 60, 105)}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return makehuman_model()
+
+
+def _silhouette(actor):
+    p = actor.actor.GetProperty()
+    p.LightingOff()
+    p.SetColor(1.0, 1.0, 1.0)
+    actor.actor.SetTexture(None)
+
+
+def _iou(a, b):
+    return (a & b).sum() / (a | b).sum()
+
+
+def test_screenshot_of_a_known_pose_matches_the_sensor_mask(synthetic, model):
+    src, frames = synthetic
+    cal = src.calibration
+    r = Renderer((cal.depth.width_px, cal.depth.height_px), hud=False, background=(0, 0, 0))
+    r.camera_override = True  # look through the depth camera, not the room navigator
+    viewer = Viewer(r, jitter_ms=0, room=False, hud=False)
+    viewer.handle(_msg("scan.body", model.to_msg()), 0.0)
+    # the camera model itself: the truth mesh rendered with the sensor's intrinsics gives its mask
+    k0 = 15
+    truth_model = type(model)(**{**model.__dict__, "scan_id": 99, "vertices_m": frames[k0].truth["vertices_m"],
+                                 "faces": src.faces, "uv": None, "texture_jpeg": b"", "normals": None})
+    a = r.set_person(truth_model, truth_model.vertices_m,
+                     vertex_normals(truth_model.vertices_m, truth_model.faces).astype(np.float32))
+    _silhouette(a)
+    r.set_intrinsics_camera(cal.depth)
+    r.render()
+    gt = frames[k0].body_index == 0
+    assert _iou(r.image(mirror=True).max(2) > 128, gt) > 0.99
+    r.remove_person(99)
+    ious = []
+    for k, f in frames.items():
+        viewer.handle(_msg("sensor.bodies", {"bodies": f.bodies}, f.stamp_ns + 1, k), 1.0 + k)
+        viewer.step(1.0 + k)  # applies the frame, skins, renders
+        assert viewer.state.frame["seq"] == k
+        _silhouette(viewer._shown[model.scan_id])
+        r.set_intrinsics_camera(cal.depth)
+        r.render()
+        mask = r.image(mirror=True).max(2) > 128
+        gt = f.body_index == 0
+        assert gt.sum() > 5000
+        iou = _iou(mask, gt)
+        assert iou >= 0.9, (k, iou)
+        ious.append(iou)
+    r.close()
+
+
+def test_room_view_shows_the_person_and_texts(model):
+    r = Renderer((640, 360))
+    viewer = Viewer(r)
+    img0 = None
+    viewer.step(0.0)
+    img0 = r.image()
+    viewer.handle(_msg("scan.body", model.to_msg()), 0.1)
+    viewer.step(0.2)
+    img1 = r.image()
+    assert img1.shape == (360, 640, 3)
+    # the person stands in the middle of the view: the centre column changes once the model is in
+    diff = np.abs(img1.astype(int) - img0).max(2) > 30
+    cols = np.flatnonzero(diff[60:300].any(0))
+    assert diff[60:300].sum() > 3000 and 240 < np.median(cols) < 400
+    # floor and walls are drawn (not the background colour)
+    bg = np.array([0.16, 0.17, 0.2]) * 255
+    assert (np.abs(img1[-20:].astype(float) - bg).max(2) > 20).mean() > 0.9
+    r.close()
+
+
+def test_compare_mode_draws_raw_mesh_and_model_side_by_side(synthetic, model):
+    src, frames = synthetic
+    f = frames[15]
+    r = Renderer((640, 320), compare=True)
+    viewer = Viewer(r, jitter_ms=0)
+    viewer.step(0.0)
+    empty = r.image()
+    viewer.handle(_msg("scan.body", model.to_msg()), 0.1)
+    v = f.truth["vertices_m"]
+    front = vertex_normals(v, src.faces)[:, 2] < 0.2  # a one-view surface: what the sensor sees
+    keep = front[src.faces].all(1)
+    view = {"mesh": {"vertices_m": v, "faces": src.faces[keep].astype(np.int32)}}
+    viewer.handle(_msg("scan.view", {"view": view, "scan_pose": False}), 0.2)
+    viewer.handle(_msg("sensor.bodies", {"bodies": f.bodies}, f.stamp_ns + 1), 0.3)
+    viewer.step(0.4)
+    img = r.image()
+    d = np.abs(img.astype(int) - empty).max(2) > 30
+    left, right = d[:, :320], d[:, 320:]
+    assert left.sum() > 1500 and right.sum() > 1500
+    assert viewer.state.bad_total == 0
+    r.close()

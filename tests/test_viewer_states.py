@@ -1,0 +1,185 @@
+"""Viewer state machine, jitter buffer, HUD figures and room navigation (plain functions)."""
+import math
+
+import numpy as np
+import pytest
+
+from services.viewer.hud import HudStats
+from services.viewer.jitter import JitterBuffer
+from services.viewer.room import Navigator, Room
+from services.viewer.states import LIVE, PAUSED, WAITING_MODEL, WAITING_SKELETON, ViewerState
+
+
+class M:  # the state machine only looks at scan_id
+    def __init__(self, scan_id):
+        self.scan_id = scan_id
+
+
+def test_waiting_model_skeleton_live_paused_live():
+    s = ViewerState(pause_after_s=0.5, swap_s=1.0)
+    assert s.state(0.0) == WAITING_MODEL and s.message(0.0) == "waiting for body model"
+    assert s.on_model(M(1), 1.0)
+    assert s.state(1.0) == WAITING_SKELETON and s.message(1.0) == "waiting for skeleton"
+    s.on_frame({"k": 1}, 2.0)
+    assert s.state(2.2) == LIVE and s.message(2.2) == ""
+    assert s.state(2.6) == PAUSED
+    assert s.message(5.25) == "stream paused - last frame 3.2 s ago"
+    assert s.frame == {"k": 1}  # the last pose is held
+    s.on_frame({"k": 2}, 6.0)
+    assert s.state(6.1) == LIVE
+
+
+def test_frames_before_the_model_are_kept():
+    s = ViewerState()
+    s.on_frame({"k": 1}, 0.0)
+    assert s.state(0.1) == WAITING_MODEL
+    s.on_model(M(3), 0.2)
+    assert s.state(0.3) == LIVE
+
+
+def test_new_scan_id_swaps_smoothly_and_same_id_is_ignored():
+    s = ViewerState(swap_s=1.0)
+    a, b = M(1), M(2)
+    s.on_model(a, 0.0)
+    sw = s.swap(0.1)
+    assert sw.old is None and sw.new is a and sw.alpha == 1.0
+    assert not s.on_model(M(1), 0.5)  # latched re-send of the same scan
+    assert s.model is a
+    assert s.on_model(b, 10.0)
+    alphas = [s.swap(10.0 + t).alpha for t in (0.0, 0.25, 0.5, 0.75)]
+    assert alphas[0] == 0.0 and all(x < y for x, y in zip(alphas, alphas[1:])) and 0.4 < alphas[2] < 0.6
+    assert s.swap(10.5).old is a and s.swap(10.5).new is b
+    done = s.swap(11.01)
+    assert done.old is None and done.new is b and done.alpha == 1.0
+    assert s.scan_id == 2 and s.models_received == 2
+
+
+def test_bad_messages_counted():
+    s = ViewerState()
+    s.bad("net.scan", "bad_payload")
+    s.bad("net.scan", "bad_payload")
+    s.bad("net.skeleton", "crc")
+    assert s.bad_total == 3 and s.bad_counts[("net.scan", "bad_payload")] == 2
+
+
+MS = 1_000_000
+
+
+def test_jitter_buffer_plays_at_sensor_timing():
+    jb = JitterBuffer(delay_ms=50)
+    # frames every 33 ms, arriving with 0..20 ms network jitter, out of order once
+    stamps = [1_000 * MS + k * 33 * MS for k in range(10)]
+    arrivals = [s + 5_000 * MS + d * MS for s, d in zip(stamps, [0, 20, 3, 15, 0, 8, 19, 2, 0, 11])]
+    order = [0, 1, 2, 4, 3, 5, 6, 7, 8, 9]
+    for i in order:
+        assert jb.push(stamps[i], i, arrivals[i])
+    off = min(a - s for a, s in zip(arrivals, stamps))
+    played = []
+    t = arrivals[0]
+    while t < arrivals[-1] + 200 * MS:
+        f = jb.pop(t)
+        if f is not None:
+            played.append((f, t))
+        t += MS  # a fast renderer (1 ms ticks)
+    assert [f for f, _ in played] == list(range(10))  # in order, none lost
+    for f, t in played:  # each at its sensor time + offset + 50 ms (to the tick)
+        assert abs(t - (stamps[f] + off + 50 * MS)) <= MS
+    assert sum(jb.dropped.values()) == 0
+
+
+def test_jitter_buffer_drops_late_frames_and_skips_what_a_slow_renderer_missed():
+    jb = JitterBuffer(delay_ms=30)
+    base = 10_000 * MS
+    for k in range(5):
+        jb.push(base + k * 33 * MS, k, base + k * 33 * MS + 2 * MS)
+    # the renderer wakes up late: the newest due frame is shown, the older due ones skipped
+    f = jb.pop(base + 4 * 33 * MS + 40 * MS)
+    assert f == 4 and jb.dropped["skipped"] == 4
+    # a frame older than the one shown arrives now: dropped, not queued
+    assert not jb.push(base + 3 * 33 * MS + MS, "late", base + 200 * MS)
+    assert jb.dropped["late"] == 1 and len(jb) == 0
+    assert not jb.push(base + 4 * 33 * MS, "dup", base + 201 * MS)  # the same stamp again
+    assert jb.dropped["late"] == 2
+
+
+def test_jitter_buffer_survives_a_source_restart():
+    jb = JitterBuffer(delay_ms=0)
+    jb.push(50_000 * MS, "a", 1_000 * MS)
+    assert jb.pop(1_000 * MS) == "a"
+    assert jb.push(100 * MS, "b", 1_100 * MS)  # stamps went back 50 s: a new session
+    assert jb.dropped["restart"] == 0 and jb.pop(1_100 * MS) == "b"
+
+
+def test_jitter_buffer_zero_delay_plays_on_arrival():
+    jb = JitterBuffer(delay_ms=0)
+    assert jb.push(5 * MS, 1, 105 * MS)
+    assert jb.pop(105 * MS) == 1
+
+
+def test_hud_figures():
+    h = HudStats()
+    for k in range(30):
+        h.on_render(10 + k / 30)
+        h.on_skeleton(60, 3.0 + (k % 3), 10 + k / 30)
+    now = 10 + 29 / 30
+    assert h.fps(now) == pytest.approx(30, abs=1)
+    assert h.kbit_s(now) == pytest.approx(30 * 60 * 8 / 1000, rel=0.05)
+    assert h.latency_ms() == pytest.approx(4.0)
+    h.on_scan(7, 14000, 28000, 812_000)
+    lines = h.lines(now)
+    assert any("scan 7: 14000 vertices" in x for x in lines) and any("frames lost 0" in x for x in lines)
+
+
+def test_navigation_is_bounded_by_the_walls():
+    room = Room(0.0, 2.0, -0.9, 6.0, 6.0, 2.8)
+    nav = Navigator(room, target=(0.0, 0.0, 2.0))
+    x0, x1, y0, y1, z0, z1 = room.bounds
+    assert nav.inside()
+    e0 = nav.eye.copy()
+    for _ in range(200):  # walk forward through the person and on into the far wall
+        nav.walk(0.15)
+    assert nav.eye[2] <= z1 - nav.margin_m + 1e-9 and nav.inside()
+    for _ in range(200):
+        nav.walk(0, 0.2)
+    assert nav.inside() and min(abs(nav.eye[0] - x0), abs(nav.eye[0] - x1)) == pytest.approx(nav.margin_m)
+    nav.turn(math.pi / 2)
+    for _ in range(100):
+        nav.walk(0.3, up_m=0.5)
+    assert nav.inside() and nav.eye[1] <= y1 - nav.margin_m + 1e-9
+    nav.reset()
+    np.testing.assert_allclose(nav.eye, e0)
+
+
+def test_orbit_keeps_distance_and_looks_at_the_person():
+    room = Room(0.0, 2.0, -0.9, 8.0, 8.0, 2.8)
+    nav = Navigator(room, target=(0.0, 0.0, 2.0))
+    t = nav.target
+    d0 = np.linalg.norm((nav.eye - t)[[0, 2]])
+    for _ in range(9):
+        nav.orbit(math.radians(20))
+        assert np.linalg.norm((nav.eye - t)[[0, 2]]) == pytest.approx(d0)
+        f = nav.forward
+        to_t = (t - nav.eye)[[0, 2]]
+        assert np.dot(f[[0, 2]], to_t) / np.linalg.norm(f[[0, 2]]) / np.linalg.norm(to_t) > 0.999
+    pos, focal, up = nav.camera()
+    assert up == (0.0, 1.0, 0.0) and np.linalg.norm(np.subtract(focal, pos)) == pytest.approx(1.0)
+
+
+def test_keys_drive_the_navigator_and_toggles():
+    from services.viewer.app import Viewer
+    from services.viewer.controls import Gamepad, key_action
+    v = Viewer(None)
+    e0 = v.nav.eye.copy()
+    assert key_action(v, "w") == "w" and v.nav.eye[2] > e0[2]  # towards the person (+Z)
+    key_action(v, "d")
+    key_action(v, "Left")
+    key_action(v, "q")
+    assert v.nav.inside()
+    key_action(v, "r")
+    np.testing.assert_allclose(v.nav.eye, e0)
+    assert v.hud_visible and key_action(v, "h") == "h" and not v.hud_visible
+    assert v.method == "dqs" and key_action(v, "l") == "l" and v.method == "lbs"
+    assert key_action(v, "F12") is None
+    pad = Gamepad("/nonexistent/js9")
+    assert not pad.present
+    pad.apply(v, 0.1)  # absent: harmless
