@@ -52,15 +52,20 @@ services:
     profiles: ["sender"]
     environment:
       <<: *env
-      BODYCAST_KEYS: ${BODYCAST_KEYS:-}
+      BODYCAST_CURVE_SECRET: ${BODYCAST_STREAMER_SECRET:-}   # e.g. /data/keys/streamer.key_secret
+      BODYCAST_CURVE_ALLOW: ${BODYCAST_CURVE_ALLOW:-}         # e.g. /data/keys/receivers/
     command: ["streamer"]
-    ports: ["5631:5631", "5632:5632"]  # net.scan, net.skeleton: what the receiver host reaches
+    # net.scan, net.skeleton and its second TCP path: what the receiver host reaches
+    ports: ["5631:5631", "5632:5632", "5682:5682"]
     healthcheck: {test: ["CMD", "bodycast", "health", "streamer"], interval: 10s, timeout: 5s, retries: 3}
 
   viewer:
     <<: *service
     profiles: ["receiver"]
-    environment: *env
+    environment:
+      <<: *env
+      BODYCAST_CURVE_SECRET: ${BODYCAST_VIEWER_SECRET:-}     # e.g. /data/keys/viewer.key_secret
+      BODYCAST_CURVE_SERVER: ${BODYCAST_CURVE_SERVER:-}      # e.g. /data/keys/streamer.key
     command: ["viewer", "--output", "/data/received.mp4", "--duration", "${BODYCAST_VIEWER_SECONDS:-30}"]
     restart: "no"
     healthcheck: {test: ["CMD", "bodycast", "health", "viewer"], interval: 10s, timeout: 5s, retries: 3}

@@ -47,8 +47,12 @@ class KeyConfigError(ValueError):
     pass
 
 
+_Z85 = set("0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ.-:+=^!/*?&<>()[]{}@%$#")
+
+
 def _is_z85_key(s: str) -> bool:
-    return len(s) == 40 and not os.path.sep in s and not os.path.exists(s)
+    """A 40-character Z85 string that is not the name of an existing file."""
+    return len(s) == 40 and set(s) <= _Z85 and not os.path.exists(s)
 
 
 def generate(folder: str | os.PathLike, name: str) -> tuple[Path, Path]:

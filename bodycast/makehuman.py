@@ -59,6 +59,10 @@ class Person:
     skin_weights: np.ndarray
     kinect_map: dict = field(default_factory=dict)
     name: str = "makehuman"
+    #: (N,) float32 rest height (m) of the striped shirt's vertices, NaN elsewhere; renderers draw
+    #: crisp bands of STRIPE_PERIOD_M alternating STRIPE_RGB[0] / [1] from it (colors holds the same
+    #: pattern per vertex, softened by the mesh resolution)
+    stripe_y: np.ndarray | None = None
 
     @property
     def height_m(self) -> float:
@@ -164,11 +168,15 @@ def _assign_materials(v: np.ndarray, joints: np.ndarray, weights: np.ndarray, na
     return mat
 
 
+STRIPE_PERIOD_M = 0.06
+STRIPE_RGB = np.array([[235, 235, 240], MATERIAL_RGB[2]], np.uint8)  # white / shirt blue bands
+
+
 def _colors(v: np.ndarray, mat: np.ndarray) -> np.ndarray:
     col = MATERIAL_RGB[mat].astype(np.float32)
     shirt = mat == MATERIALS.index("shirt")
-    stripe = (np.floor(v[:, 1] / 0.06) % 2) == 0  # 6 cm horizontal stripes on the shirt
-    col[shirt & stripe] = [235, 235, 240]
+    stripe = (np.floor(v[:, 1] / STRIPE_PERIOD_M) % 2) == 0  # 6 cm horizontal stripes on the shirt
+    col[shirt & stripe] = STRIPE_RGB[0]
     return np.clip(col, 0, 255).astype(np.uint8)
 
 
@@ -267,7 +275,8 @@ def _load_cached(folder: str) -> Person:
         kmap[k] = (bone, np.mean([ends[e][idx[b]] for b, e in where], 0).astype(np.float32))
     return Person(vertices=verts, faces=faces, uv=uv.astype(np.float32), colors=_colors(verts, mat), material=mat,
                   groups=groups, bone_names=names, bone_parents=parents, bone_heads=heads, bone_tails=tails,
-                  skin_joints=top, skin_weights=tw, kinect_map=kmap)
+                  skin_joints=top, skin_weights=tw, kinect_map=kmap,
+                  stripe_y=np.where(mat == MATERIALS.index("shirt"), verts[:, 1], np.nan).astype(np.float32))
 
 
 def load(folder: str | Path | None = None) -> Person:

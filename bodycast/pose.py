@@ -27,8 +27,13 @@ Frames are derived from joint positions, as the thesis did where orientations ar
   +-60 degrees (falling to weight 0 at +-100: the SDK's ~180 degree flips are rejected). The blend
   is continuous in every input, so a smooth joint sequence gives a smooth twist sequence.
 
-Everything is vectorised over optional leading batch dimensions and deterministic.
-Quaternions are (x, y, z, w) like the Kinect SDK and scipy.
+Everything is vectorised over optional leading batch dimensions (a whole recording in one call)
+and deterministic; one frame costs ~0.7 ms (``bodycast bench viewer``: bone_frames_ms). Rolls are
+accumulated per bone and applied once at the end (a roll of a limb's root carries to every bone
+transported below it). Quaternions are (x, y, z, w) like the Kinect SDK and scipy.
+
+Note: the Kinect orientation convention used here (orientation at joint c = bone ending at c) is
+what the real recording shows; :mod:`bodycast.skeleton`'s docstring says "starts at".
 """
 from __future__ import annotations
 
@@ -45,10 +50,6 @@ for _j, _c in {"SpineBase": "SpineMid", "SpineMid": "SpineShoulder", "SpineShoul
                "HipRight": "KneeRight", "KneeRight": "AnkleRight", "AnkleRight": "FootRight"}.items():
     CHILD[INDEX[_j]] = INDEX[_c]
 _I = INDEX
-# Limb chains (root first); processed level by level, all four limbs at once.
-_ARMS = ((_I["ShoulderLeft"], _I["ElbowLeft"], _I["WristLeft"], _I["HandLeft"]),
-         (_I["ShoulderRight"], _I["ElbowRight"], _I["WristRight"], _I["HandRight"]))
-_LEGS = ((_I["HipLeft"], _I["KneeLeft"], _I["AnkleLeft"]), (_I["HipRight"], _I["KneeRight"], _I["AnkleRight"]))
 
 #: Fixed roll offset (degrees) of the Kinect SDK's bone frame relative to this module's
 #: neighbour-derived frame, per bone j (the SDK orientation stored at CHILD[j]). Measured as the
@@ -155,6 +156,8 @@ def mat_to_quat(R: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- bone frames
+# Limbs level by level, all four at once: (left arm, right arm, left leg, right leg) roots, then
+# the next bone down each (arms have four bones: upper arm, forearm, wrist->hand, hand->tip).
 _L0, _L1, _L2, _L3 = (np.array(lv) for lv in ((4, 8, 12, 16), (5, 9, 13, 17), (6, 10, 14, 18), (7, 11)))
 _TORSO = np.array([0, 1, 20, 2])
 _HAS_CHILD = np.flatnonzero(CHILD >= 0)

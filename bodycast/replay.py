@@ -169,6 +169,9 @@ def run(args) -> int:
     except (OSError, ValueError) as e:
         print(f"bodycast replay: {e}", file=sys.stderr)
         return 2
+    missing = [t for t in args.topics or [] if t not in chans]
+    if missing:
+        print(f"bodycast replay: not in the recording: {', '.join(missing)}", file=sys.stderr)
     topics = [t for t in chans if not args.topics or t in args.topics]
     unknown = [t for t in topics if t not in reg.topics]
     if unknown:

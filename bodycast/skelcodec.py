@@ -105,10 +105,15 @@ class CorruptFrame(ValueError):
 # ---------------------------------------------------------------- quaternions (x, y, z, w), float64
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of (..., 4) xyzw quaternions."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], -1)
+    a, b = np.broadcast_arrays(np.asarray(a, np.float64), np.asarray(b, np.float64))
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(a.shape, np.float64)
+    out[..., 0] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 1] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 2] = aw * bz + ax * by - ay * bx + az * bw
+    out[..., 3] = aw * bw - ax * bx - ay * by - az * bz
+    return out
 
 
 def qconj(a: np.ndarray) -> np.ndarray:
@@ -188,12 +193,26 @@ def _rice_bits(m: int, k: int) -> str:
     return "1" * RICE_QMAX + "0" * (nb - 1) + format(g, "b")
 
 
+_RICE_TABLE = [[None] * 256 for _ in range(K_MAX + 4)]  # [k][m] -> code string, filled lazily
+
+
 def _rice_block(ms, ks) -> str:
     """Rice codes of the zigzag values ``ms`` with parameters ``ks`` (array or one int), as a
     '0'/'1' string."""
     ml = np.asarray(ms, np.int64).ravel().tolist()
     kl = np.broadcast_to(np.asarray(ks, np.int64), (len(ml),)).tolist()
-    return "".join([_rice_bits(m, k) for m, k in zip(ml, kl)])
+    out = []
+    tab = _RICE_TABLE
+    for m, k in zip(ml, kl):
+        if m < 256:
+            c = tab[k][m]
+            if c is None:
+                c = tab[k][m] = _rice_bits(m, k)
+            out.append(c)
+        else:
+            out.append(_rice_bits(m, k))
+    return "".join(out)
+
 
 def _rice_len(m: np.ndarray, k) -> np.ndarray:
     q = m >> k
@@ -217,7 +236,7 @@ class _BitReader:
     __slots__ = ("bits", "pos")
 
     def __init__(self, data: bytes):
-        self.bits = "".join(format(b, "08b") for b in data) if data else ""
+        self.bits = bin(int.from_bytes(data, "big"))[2:].zfill(8 * len(data)) if data else ""
         self.pos = 0
 
     def read(self, n: int) -> int:

@@ -1,9 +1,11 @@
 """The Kinect v2 skeleton: 25 joints in JointType order, their hierarchy and left/right mirror.
 
 Camera space (Kinect convention): +X to the sensor's left, +Y up, +Z away from the sensor along
-its optical axis, metres. A joint's orientation (x, y, z, w) is the absolute rotation of the
-bone that starts at the joint, its +Y axis pointing to the child; leaf joints (Head, HandTips,
-Thumbs, Feet) carry zero quaternions as the Kinect SDK gives them.
+its optical axis, metres. A joint's orientation (x, y, z, w) is an absolute rotation whose +Y
+axis runs along the bone that ENDS at the joint (parent -> joint), as the real Kinect v2
+recordings show (SpineBase, the root, points its +Y up the spine); leaf joints (Head, HandTips,
+Thumbs, Feet) carry zero quaternions as the SDK gives them. bodycast.pose turns these into
+the per-bone frames used for skinning.
 """
 from __future__ import annotations
 

@@ -122,8 +122,9 @@ def _stop(p):
             p.wait()
 
 
-def run_two_hosts(tmp: Path, duration_s: float = 14.0) -> dict:
-    """Run the scenario; returns the receiver's report plus the rigger's publish time."""
+def run_two_hosts(tmp: Path, duration_s: float = 14.0, receiver_args: tuple = ()) -> dict:
+    """Run the scenario; returns the receiver's report plus the rigger's publish time.
+    ``receiver_args``: extra probe receiver flags (e.g. ``--one-path``, ``--rcvbuf 0`` to compare)."""
     for n in ("streamer", "viewer"):
         keys.generate(tmp, n)
     allow = tmp / "allow"
@@ -139,7 +140,8 @@ def run_two_hosts(tmp: Path, duration_s: float = 14.0) -> dict:
             procs.append(net.spawn(net.s, ["-m", "bodycast.cli", "streamer"], env_s, stderr=logs["streamer"]))
             recv = net.spawn(net.r, ["-m", "services.streamer.probe", "receiver", "--duration-s", str(duration_s),
                                      "--out", str(tmp / "recv.json"), "--curve-secret", str(tmp / "viewer.key_secret"),
-                                     "--curve-server", str(tmp / "streamer.key")], env_r, stderr=logs["receiver"])
+                                     "--curve-server", str(tmp / "streamer.key"), *receiver_args], env_r,
+                             stderr=logs["receiver"])
             procs.append(recv)
             procs.append(net.spawn(net.s, ["-m", "services.streamer.probe", "sensor", "--input", str(RECORDING),
                                            "--duration-s", str(duration_s), "--warmup-s", "1.0"], env_s,

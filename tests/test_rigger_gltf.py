@@ -53,7 +53,7 @@ def test_glb_reimports_in_trimesh_with_identical_geometry(built, tmp_path):
     (geom,) = scene.geometry.values()
     assert np.allclose(geom.vertices, m.vertices_m, atol=1e-7)
     assert np.array_equal(geom.faces, m.faces)
-    assert np.allclose(scene.dump(concatenate=True).vertices, m.vertices_m, atol=1e-6)  # no node transform
+    assert np.allclose(scene.to_geometry().vertices, m.vertices_m, atol=1e-6)  # no node transform
     assert geom.visual.uv is not None and geom.visual.material.baseColorTexture is not None
 
 

@@ -116,3 +116,32 @@ def test_compare_mode_draws_raw_mesh_and_model_side_by_side(synthetic, model):
     assert left.sum() > 1500 and right.sum() > 1500
     assert viewer.state.bad_total == 0
     r.close()
+
+
+def test_new_scan_cross_fades_in_the_scene(model, tmp_path):
+    from dataclasses import replace
+
+    from services.viewer.video import VideoWriter, read_video
+    r = Renderer((320, 180), hud=False)
+    viewer = Viewer(r, swap_s=1.0)
+    viewer.handle(_msg("scan.body", model.to_msg()), 0.0)
+    viewer.step(0.1)
+    m2 = replace(model, scan_id=model.scan_id + 1, vertices_m=model.vertices_m + np.float32([0.3, 0, 0]))
+    viewer.handle(_msg("scan.body", m2.to_msg()), 1.0)
+    frames = []
+    for t in (1.0, 1.25, 1.5, 1.75, 2.1):
+        viewer.step(t)
+        frames.append(r.image())
+        shown = viewer._shown
+        if t < 2.0:
+            a_old, a_new = shown[model.scan_id]._opacity, shown[m2.scan_id]._opacity
+            assert a_old + a_new == pytest.approx(1.0)
+    assert list(viewer._shown) == [m2.scan_id]  # the old model is gone after the fade
+    assert np.abs(frames[0].astype(int) - frames[-1]).max() > 50
+    for name in ("swap.mp4", "swap.gif"):  # the headless writers take these frames
+        with VideoWriter(tmp_path / name, 10, (320, 180)) as w:
+            for f in frames:
+                w.write(f)
+        n, mid, _ = read_video(tmp_path / name)
+        assert n == len(frames) and mid.std() > 5
+    r.close()

@@ -2,7 +2,10 @@
 
 Processes on loopback: a sensor (skeleton file at 30 Hz, stamped at publish), the streamer, one
 ``bodycast relay`` and the receivers, ``--per-process`` of them per process (each its own Bus and
-sockets, both TCP paths). Latency = receive time minus the sensor stamp; ``frames_lost`` = frames
+sockets, both TCP paths, envelope checked and payload header peeked; one receiver per process
+decodes fully). All of them share this machine's cores, so with 100 simulated receivers the
+receiving processes' own Python work (~40 us per message, 2 copies per frame) is a large part of
+the latency measured. Latency = receive time minus the sensor stamp; ``frames_lost`` = frames
 sent times receivers minus distinct frames received. Target: N = 100, p99 <= 20 ms, nothing lost.
 """
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 from bodycast.cli.bench_latency import _env, default_input, percentiles, spawn, stop
 
 
-def measure(receivers: int = 100, frames: int = 300, per_process: int = 25, input_path: str | None = None,
+def measure(receivers: int = 100, frames: int = 300, per_process: int = 100, input_path: str | None = None,
             one_path: bool = False) -> dict:
     base = random.randrange(1000, 15000, 150)
     env_s, env_r = _env(base), _env(base + 15000)
@@ -66,7 +69,7 @@ def measure(receivers: int = 100, frames: int = 300, per_process: int = 25, inpu
 def add_arguments(p):
     p.add_argument("--receivers", type=int, default=100)
     p.add_argument("--frames", type=int, default=300)
-    p.add_argument("--per-process", type=int, default=25, help="receivers per process")
+    p.add_argument("--per-process", type=int, default=100, help="receivers per process (all in one by default: fewer processes fighting for the cores)")
     p.add_argument("--input", default=None)
     p.add_argument("--one-path", action="store_true", help="receivers connect net.skeleton's main endpoint only")
     p.add_argument("--json", action="store_true")

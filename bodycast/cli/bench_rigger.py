@@ -22,22 +22,27 @@ def synthetic_capture(imperfections: bool = False, seed: int = 0, session: str =
     """(scan_capture field map, ground-truth vertices (N, 3) float32 metres in the front frame,
     ground-truth faces (F, 3) int32) from the synthetic sensor and the segmenter's view builder."""
     from services.segmenter.pairing import FrameSet
-    from services.segmenter.pipeline import Params, ViewBuilder, _as_back, _as_front
+    from services.segmenter.pipeline import Params, Segmenter
     from services.sensor.synthetic import SyntheticSource
 
     src = SyntheticSource(session=session, imperfections=imperfections, truth=True, seed=seed)
-    vb = ViewBuilder(src.calibration, Params())
-    views, truth = {}, None
-    for name, t0, t1, _facing in src.phases:
-        if name not in ("front", "back") or name in views:
-            continue
+    seg = Segmenter(Params(auto_capture=False), src.calibration)
+    cap, truth = None, None
+    for name in ("front", "back"):  # the operator's manual capture: `bodycast capture front|back`
+        t0, t1 = next((a, b) for n, a, b, _ in src.phases if n == name)
         fr = src.frame_at(0.5 * (t0 + t1), truth_faces=True)
-        fs = FrameSet(seq=fr.seq, stamp_ns=fr.stamp_ns, bodies=fr.bodies, color_bgr=fr.color_bgr,
-                      depth_mm=fr.depth_mm, body_index=fr.body_index)
-        views[name] = vb.build(fs, fr.bodies[0]).view
+        out = seg.process(FrameSet(seq=fr.seq, stamp_ns=fr.stamp_ns, bodies=fr.bodies, color_bgr=fr.color_bgr,
+                                   depth_mm=fr.depth_mm, body_index=fr.body_index))
+        if out.reject:
+            raise RuntimeError(f"segmenter rejected the {name} frame: {out.reject}")
+        reply, c = seg.command(name)
+        if not reply.get("ok"):
+            raise RuntimeError(f"segmenter refused '{name}': {reply}")
+        cap = c or cap
         if name == "front":
             truth = fr.truth["vertices_m"]
-    cap = {"capture_id": 1, "mode": "auto", "front": _as_front(views["front"]), "back": _as_back(views["back"])}
+    if cap is None:
+        raise RuntimeError("segmenter gave no capture")
     return cap, np.asarray(truth, np.float32), np.asarray(src.faces, np.int32)
 
 
@@ -90,6 +95,7 @@ def run(args) -> int:
            "stages_s": rep.timings_s, "target_s": 3.0, "capture_prep_s": round(prep, 2),
            "vertices": rep.vertices, "faces": rep.faces, "surface_vertices": rep.surface_vertices,
            "boundary_length_m": round(rep.boundary_length_m, 4), "joint_rmse_m": round(rep.joint_rmse_m, 5),
+           "fit_rmse_m": round(rep.fit_rmse_m, 5),
            "icp_rmse_m": None if not np.isfinite(rep.icp_rmse_m) else round(rep.icp_rmse_m, 5),
            "icp_pairs": rep.icp_pairs, "texture_bytes": len(model.texture_jpeg), "seen_fraction": round(rep.seen_fraction, 4),
            "scan_body_bytes": nbytes,

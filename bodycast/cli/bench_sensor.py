@@ -20,6 +20,7 @@ def add_arguments(p):
     p.add_argument("--frames", type=int, default=40, help="frames to time (default 40)")
     p.add_argument("--session", default="default", help="synthetic session (default: default)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet (colour above depth) of 8 frames")
 
 
 def _time(src, ts, cpu: list | None = None) -> list[float]:
@@ -71,12 +72,32 @@ def run(args) -> int:
         "projected_default_session_s": round(n_default * (float(np.median(full)) + float(np.median(enc))) / 1000, 1),
         "realtime_fps_render_only": round(1000 / float(np.median(full)), 1),
     }
+    if args.sheet:
+        res["sheet"] = write_sheet(src, args.sheet)
     if args.json:
         print(json.dumps(res))
     else:
         for k, v in res.items():
             print(f"{k:32s} {v}")
     return 0
+
+
+def write_sheet(src, path: str, n: int = 8) -> str:
+    """Contact sheet of n frames over the session: colour (top) and depth 1.5-4 m (bottom)."""
+    import cv2
+    tiles = []
+    for t in np.linspace(0, src.duration_s, n, endpoint=False) + 0.5:
+        f = src.frame_at(float(t))
+        c = cv2.resize(f.color_bgr[60:1080, 480:1440], (240, 255))
+        d = np.clip((f.depth_mm.astype(np.float32) - 1500) / 2500 * 255, 0, 255).astype(np.uint8)
+        d = cv2.applyColorMap(255 - d, cv2.COLORMAP_TURBO)
+        d[f.depth_mm == 0] = 0
+        d = cv2.resize(d[20:424, 96:416], (240, 255))
+        tile = np.vstack([c, d])
+        cv2.putText(tile, f"{t:.1f} s", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(path, np.hstack(tiles))
+    return path
 
 
 if __name__ == "__main__":

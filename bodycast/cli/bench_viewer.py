@@ -49,8 +49,9 @@ def _median_ms(fn, n, cpu_clock=time.thread_time):
 
 
 def run(args) -> int:
-    from services.viewer.animate import Skinner
+    from services.viewer.animate import Skinner, single_thread_blas
     from services.viewer.demo_model import makehuman_model
+    single_thread_blas()  # as the viewer does
     out = {"person": "makehuman (services.viewer.demo_model)", "frames": args.frames}
     models = [("13k", makehuman_model())]
     if args.subdivided:

@@ -57,6 +57,7 @@ class Report:
     skeleton_swapped: bool = False
     bone_diff: float = float("nan")
     boundary_length_m: float = float("nan")
+    fit_rmse_m: float = float("nan")  # RMS distance of the observed points of both views to the surface
     surface_vertices: int = 0
     vertices: int = 0
     faces: int = 0
@@ -64,7 +65,8 @@ class Report:
     overlap_removed: int = 0
 
     def as_dict(self) -> dict:
-        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+        return {k: ((round(v, 6) if np.isfinite(v) else None) if isinstance(v, float) else v)
+                for k, v in self.__dict__.items()}
 
 
 def check_view(name: str, view, min_vertices: int) -> None:
@@ -119,6 +121,7 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
     if len(srf.faces) < 1000:
         raise CaptureError("surface_failed", f"the reconstructed surface has only {len(srf.faces)} faces")
     rep.boundary_length_m = srf.boundary_length_m
+    rep.fit_rmse_m = surface.rms_distance(P, srf.vertices_m, srf.faces)
     rep.surface_vertices = len(srf.vertices_m)
     V, F = srf.vertices_m, srf.faces
     Vn = surface.vertex_normals(V, F)

@@ -98,7 +98,8 @@ def clean(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     _, first = np.unique((Fs[:, 0] * n + Fs[:, 1]) * n + Fs[:, 2], return_index=True)
     F = F[np.sort(first)]
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F.astype(np.int32)))
-    m.remove_non_manifold_edges()
+    if len(F) and edges_of(F)[1].max() > 2:  # Poisson output rarely has any: skip the slow pass
+        m.remove_non_manifold_edges()
     cl, n, _ = m.cluster_connected_triangles()
     cl = np.asarray(cl)
     if len(cl):
@@ -156,6 +157,17 @@ def fill_holes(V: np.ndarray, F: np.ndarray, max_perimeter_m: float = 1.0) -> tu
         nv += 1
         filled += 1
     return np.concatenate(newV), np.concatenate(newF).astype(np.int32), filled
+
+
+def rms_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> float:
+    """RMS distance (metres) of points (N, 3) to the surface (V, F): how well one surface explains
+    both views (a misaligned back view shows up here)."""
+    import open3d as o3d
+
+    s = o3d.t.geometry.RaycastingScene()
+    s.add_triangles(o3d.core.Tensor(np.asarray(V, np.float32)), o3d.core.Tensor(np.asarray(F, np.uint32)))
+    d = s.compute_distance(o3d.core.Tensor(np.asarray(P, np.float32))).numpy()
+    return float(np.sqrt(np.mean(d.astype(np.float64) ** 2))) if len(d) else float("nan")
 
 
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:

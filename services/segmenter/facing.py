@@ -74,10 +74,11 @@ class FaceCue:
         y0, y1 = int(max(0, v - 1.1 * s)), int(min(H, v + 0.9 * s))
         if x1 - x0 < 24 or y1 - y0 < 24 or not (0 <= u < W and 0 <= v < H):
             return None, None
-        scale = min(1.0, self.head_px / s)  # search at ~head_px per head: faces of ~40 px suffice
+        scale = min(2.0, self.head_px / s)  # search at ~head_px per head (faces ~40 px); small heads upscaled
         roi = color_bgr[y0:y1, x0:x1]
-        if scale < 1.0:
-            roi = cv2.resize(roi, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        if abs(scale - 1.0) > 0.05:
+            roi = cv2.resize(roi, None, fx=scale, fy=scale,
+                             interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
         roi = cv2.equalizeHist(cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY))
         mn = max(20, int(0.35 * s * scale))
         mx = max(mn + 1, int(1.2 * s * scale))

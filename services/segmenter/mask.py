@@ -95,11 +95,22 @@ def clean_mask(body_index: np.ndarray, body_number: int, depth_mm: np.ndarray, *
         raise ValueError(f"body_index {body_index.shape} and depth {depth_mm.shape} differ")
     raw = body_index == body_number
     raw_px = int(np.count_nonzero(raw))
-    m = raw & (depth_mm > 0)
+    H, W = raw.shape
+    mask = np.zeros((H, W), bool)
+    valid = np.zeros((H, W), bool)
+    if raw_px == 0:
+        return MaskResult(mask=mask, valid=valid, raw_px=0, valid_px=0, holes=0, bbox=(0, 0, 0, 0), removed_px=0)
+    # work on the body's bounding box (+ a margin for the morphology) only
+    rows, cols = np.flatnonzero(raw.any(1)), np.flatnonzero(raw.any(0))
+    pad = kernel_px * max(open_iters, close_iters, 1) + 2
+    R0, R1 = max(0, rows[0] - pad), min(H, rows[-1] + 1 + pad)
+    C0, C1 = max(0, cols[0] - pad), min(W, cols[-1] + 1 + pad)
+    d = depth_mm[R0:R1, C0:C1]
+    ok = d > 0
     if depth_range_m is not None:
         lo, hi = int(max(depth_range_m[0], 0) * 1000), int(depth_range_m[1] * 1000)
-        m &= (depth_mm >= lo) & (depth_mm <= hi)
-    m8 = m.astype(np.uint8)
+        ok &= (d >= lo) & (d <= hi)
+    m8 = (raw[R0:R1, C0:C1] & ok).astype(np.uint8)
     if rule == "thesis":
         m8 = thesis_filter(m8, max(open_iters, 1))
     elif rule == "opencv":
@@ -111,15 +122,9 @@ def clean_mask(body_index: np.ndarray, body_number: int, depth_mm: np.ndarray, *
                                   borderValue=0)
     else:
         raise ValueError(f"mask rule {rule!r}: expected opencv or thesis")
-    mask = np.zeros(m8.shape, bool)
-    rows = np.flatnonzero(m8.any(1))
-    if rows.size:  # connected components on the bounding box only
-        cols = np.flatnonzero(m8.any(0))
-        R0, R1, C0, C1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-        mask[R0:R1, C0:C1] = largest_region(np.ascontiguousarray(m8[R0:R1, C0:C1]))
-    valid = mask & (depth_mm > 0)
-    if depth_range_m is not None:
-        valid &= (depth_mm >= lo) & (depth_mm <= hi)
+    sub = largest_region(m8)
+    mask[R0:R1, C0:C1] = sub
+    valid[R0:R1, C0:C1] = sub & ok
     valid_px = int(np.count_nonzero(valid))
     if valid_px:
         rows = np.flatnonzero(valid.any(1))

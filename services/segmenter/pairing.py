@@ -33,10 +33,14 @@ class FrameSet:
     truth: dict | None = None
     frame_id: str = "kinect_camera"  # the depth message's header frame_id
 
-    def color(self) -> np.ndarray | None:
-        """(H, W, 3) uint8 BGR colour, decoding the JPEG once if needed; None when undecodable."""
+    def color(self, reduce: int = 1) -> np.ndarray | None:
+        """(H, W, 3) uint8 BGR colour, decoding the JPEG once if needed (``reduce`` 2, 4 or 8:
+        at 1/reduce of the size, by libjpeg's DCT scaling, several times faster; raw colour is
+        returned as it is); None when undecodable."""
         if self.color_bgr is None and self.color_jpeg is not None:
-            img = cv2.imdecode(np.frombuffer(self.color_jpeg, np.uint8), cv2.IMREAD_COLOR)
+            flag = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+                    8: cv2.IMREAD_REDUCED_COLOR_8}.get(int(reduce), cv2.IMREAD_COLOR)
+            img = cv2.imdecode(np.frombuffer(self.color_jpeg, np.uint8), flag)
             self.color_bgr = img
             self.color_jpeg = None
         return self.color_bgr

@@ -50,6 +50,7 @@ class Params:
     texture_margin_px: int = 8
     jpeg_quality: int = 90
     face_cascade: str = "haarcascade_frontalface_default.xml"
+    color_reduce: int = 1  # decode JPEG colour at 1/N size (1, 2, 4, 8)
     face_every: int = 3  # run the face detector every N frames (seq), reuse its answer in between
     auto_capture: bool = True
     selector: SelectorParams = field(default_factory=SelectorParams)
@@ -80,9 +81,16 @@ class ViewBuilder:
         self.calib = calib
         self.p = p
         self.rays = depth_mesh.ray_grid(calib.depth)
-        self.cell_px = texture.default_cell_px(calib)
+        self._cal_k = {k: texture.reduced_color(calib, k) for k in (1, 2, 4, 8)}
         self.face = facing.FaceCue(p.face_cascade) if p.face_cascade else None
         self._face_last: tuple | None = None  # (seq, head (3,), faces found or None)
+
+    def _color_scale(self, shape) -> int | None:
+        """1 when a colour image matches the calibration, k when it is 1/k of it, else None."""
+        for k, c in self._cal_k.items():
+            if tuple(shape[:2]) == (c.color.height_px, c.color.width_px):
+                return k
+        return None
 
     def _face_for(self, seq: int, joints: np.ndarray):
         """The face search for this frame: a fresh detection every ``face_every`` frames, else the
@@ -128,11 +136,13 @@ class ViewBuilder:
             raise Reject("mesh_empty")
         t2 = time.perf_counter()
         tm["mesh"] = (t2 - t1) * 1e3
-        color = fs.color()
+        color = fs.color(p.color_reduce)
         if color is None:
             raise Reject("no_color")
-        if color.shape[:2] != (cal.color.height_px, cal.color.width_px):
+        k = self._color_scale(color.shape)
+        if k is None:
             raise Reject("size_mismatch", f"colour {color.shape[:2]} vs calibration {cal.color.width_px}x{cal.color.height_px}")
+        cal = self._cal_k[k]
         uv_px, zc = texture.project_to_color(mesh.vertices_m, cal)
         # occluder candidates: every valid depth pixel around the body nearer than its far side
         r0, r1, c0, c1 = m.bbox
@@ -146,9 +156,9 @@ class ViewBuilder:
         o_uv, o_z = texture.project_to_color(occ_pts, cal)
         occ_uv, occ_z = np.concatenate([uv_px, o_uv]), np.concatenate([zc, o_z])
         vis = texture.zbuffer_visible(uv_px, zc, occ_uv, occ_z, (cal.color.width_px, cal.color.height_px),
-                                      self.cell_px, p.occlusion_tol_rel)
+                                      texture.default_cell_px(cal), p.occlusion_tol_rel)
         uv_fill = texture.fill_hidden(uv_px, vis, mesh.grid_index, mesh.vertices_m[:, 2])
-        tex = texture.crop_texture(color, uv_fill, keep=vis if vis.any() else None, margin_px=p.texture_margin_px,
+        tex = texture.crop_texture(color, uv_fill, keep=vis if vis.any() else None, margin_px=max(1, round(p.texture_margin_px / k)),
                                    scale=p.texture_scale, jpeg_quality=p.jpeg_quality)
         t3 = time.perf_counter()
         tm["texture"] = (t3 - t2) * 1e3
@@ -167,7 +177,7 @@ class ViewBuilder:
                 "facing": facing.classify(cues.score, p.facing.threshold) if cues else "unknown",
                 "valid_px": m.valid_px, "holes": m.holes, "motion_m": float(mot), "sharpness": float(sharp),
                 "occluded_px": int(np.count_nonzero(~vis)),
-                "texture_box_px": np.array(tex.box_px, np.int32)}
+                "texture_box_px": (np.array(tex.box_px, np.int32) * k).astype(np.int32)}
         tm["total"] = (time.perf_counter() - t0) * 1e3
         return Built(view=view, scan_pose=pose.ok, pose_why=pose.why, mask=m, mesh=mesh, tex=tex, visible=vis,
                      cues=cues, timings_ms=tm)

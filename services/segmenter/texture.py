@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bodycast.camera import Calibration
+from bodycast.camera import Calibration, Intrinsics
 
 
 def project_to_color(points_depth: np.ndarray, calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
@@ -47,6 +47,17 @@ def project_to_color(points_depth: np.ndarray, calib: Calibration) -> tuple[np.n
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = np.stack([ci.cx_px + ci.fx_px * p[:, 0] / z, ci.cy_px - ci.fy_px * p[:, 1] / z], -1)
     return uv.astype(np.float32), z.astype(np.float32)
+
+
+def reduced_color(calib: Calibration, k: int) -> Calibration:
+    """The calibration of a colour image decoded at 1/k of its size (k = 1, 2, 4, 8): reduced
+    pixel j covers full pixels k*j .. k*j + k - 1, so u_full = k * u + (k - 1) / 2."""
+    if k == 1:
+        return calib
+    c = calib.color
+    col = Intrinsics(-(-c.width_px // k), -(-c.height_px // k), c.fx_px / k, c.fy_px / k,
+                     (c.cx_px - (k - 1) / 2) / k, (c.cy_px - (k - 1) / 2) / k, c.distortion)
+    return Calibration(calib.depth, col, calib.R, calib.t_m, calib.source, calib.axes)
 
 
 def default_cell_px(calib: Calibration) -> int:

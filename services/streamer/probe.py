@@ -173,7 +173,7 @@ def _fanout(a) -> int:
     poller = zmq.Poller()
     for i in range(a.count):
         b = Bus("viewer", hook=skelcodec.receiver_hook())
-        s = skelcodec.subscribe(b, two_paths=not a.one_path)
+        s = skelcodec.subscribe(b, two_paths=not a.one_path, validate=False)  # envelope checked, schema not: light receivers
         buses.append(b)
         subs[s.sock] = (i, s)
         poller.register(s.sock, zmq.POLLIN)

@@ -113,6 +113,29 @@ class Skinner:
         return self.skin(self.matrices(position_m, orientation_xyzw, has_orientation), method)
 
 
+def single_thread_blas() -> bool:
+    """Make numpy's OpenBLAS use one thread (process-wide). The per-frame products here are tiny
+    ((12, 25) x (25, N)); OpenBLAS's worker threads on a busy 2-core machine made one frame 8-16 ms
+    of wall time for 0.6 ms of work (measured with the benchmark). Returns True when applied."""
+    import ctypes
+    try:
+        with open("/proc/self/maps") as f:
+            libs = {line.split()[-1] for line in f if "openblas" in line.split()[-1].lower() and ".so" in line}
+    except OSError:
+        return False
+    for path in sorted(libs):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_openblas_set_num_threads64_", "openblas_set_num_threads64_", "openblas_set_num_threads"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(ctypes.c_int(1))
+                return True
+    return False
+
+
 def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """(N, 3) vertices, (F, 3) faces -> (N, 3) float64 area-weighted unit normals."""
     v = np.asarray(v, np.float64)

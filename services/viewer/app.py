@@ -65,6 +65,8 @@ class Viewer:
         self.body_id = None
         self._body_seen: dict = {}
         self._last_seq: dict = {}
+        self._hud_t = -1e9
+        self._hud_lines = None
         self.room = default_room()
         self.nav = Navigator(self.room, target=(0.0, 0.0, 2.1))
         self._posed_frame = None  # the frame the shown vertices were skinned from
@@ -240,13 +242,15 @@ class Viewer:
             a.set_opacity(swap.alpha if sid == getattr(swap.new, "scan_id", None) else 1.0 - swap.alpha)
         if frame is not None:
             self.nav.target = np.asarray(frame["position_m"][0], np.float64)
-        lost = self.hud.lost
-        lines = self.hud.lines(time.monotonic())
-        lines[3] = f"frames lost {lost}"
-        if st.bad_total:
-            lines.append(f"bad messages {st.bad_total}")
+        t = time.monotonic()
+        if t - self._hud_t >= 0.25 or self._hud_lines is None:  # text re-rasterizes: 4 Hz is plenty
+            self._hud_t = t
+            lines = self.hud.lines(t)
+            if st.bad_total:
+                lines.append(f"bad messages {st.bad_total}")
+            self._hud_lines = lines
         r.hud_visible = self.hud_visible
-        r.set_texts(st.message(now), lines)
+        r.set_texts(st.message(now), self._hud_lines)
         self._camera()
 
     def _camera(self) -> None:

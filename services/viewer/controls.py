@@ -67,6 +67,31 @@ def key_action(viewer, key: str) -> str | None:
     return k
 
 
+def wire(viewer, plotter, stop) -> object:
+    """Replace pyvista's default interaction (trackball camera, its own keys) with ours on a
+    shown desktop plotter; ``stop()`` is called on Escape or when the window is closed.
+    Returns the VTK interactor (the loop calls its ProcessEvents)."""
+    from vtkmodules.vtkInteractionStyle import vtkInteractorStyleUser
+    iren = plotter.iren.interactor
+    iren.SetInteractorStyle(vtkInteractorStyleUser())
+    try:
+        plotter.iren.clear_key_event_callbacks()
+    except AttributeError:
+        pass
+
+    def on_key(obj, ev):
+        k = iren.GetKeySym() or ""
+        if k == "Escape":
+            stop()
+        else:
+            key_action(viewer, k)
+
+    iren.AddObserver("KeyPressEvent", on_key, 10.0)
+    iren.AddObserver("ExitEvent", lambda *a: stop(), 10.0)
+    viewer._mouse = Mouse(viewer, iren)
+    return iren
+
+
 class Mouse:
     """Left-drag orbit, right-drag turn/look, wheel walk (VTK interactor observers)."""
 

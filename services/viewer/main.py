@@ -3,7 +3,6 @@ app.py (message handling and one display step), states.py, jitter.py, animate.py
 room.py, render.py, hud.py, controls.py, video.py."""
 from __future__ import annotations
 
-import logging
 import math
 import time
 
@@ -56,9 +55,11 @@ def parse_size(s: str) -> tuple[int, int]:
 def run(args) -> int:
     from bodycast.service import Runtime
 
+    from .animate import single_thread_blas
     from .app import LOCAL_TOPICS, NET_TOPICS, Viewer
     from .render import Renderer
 
+    single_thread_blas()  # tiny per-frame products: BLAS threads only cost (see animate.py)
     cfg = load(SETTINGS, args)
     if getattr(args, "direct", False):
         cfg.viewer_input = "local"
@@ -172,39 +173,19 @@ def _record(rt, viewer, cfg, size) -> int:
 
 
 def _interactive(rt, viewer, cfg) -> int:
-    from .controls import Gamepad, Mouse, key_action
+    from .controls import Gamepad, wire
     pl = viewer.renderer.plotter
     pl.show(interactive_update=True, auto_close=False)
-    iren = pl.iren.interactor
-    from vtkmodules.vtkInteractionStyle import vtkInteractorStyleUser
-    iren.SetInteractorStyle(vtkInteractorStyleUser())
-    try:
-        pl.iren.clear_key_event_callbacks()
-    except AttributeError:
-        pass
-
-    def on_key(obj, ev):
-        k = iren.GetKeySym() or ""
-        if k == "Escape":
-            rt.stop()
-        else:
-            key_action(viewer, k)
-
-    iren.AddObserver("KeyPressEvent", on_key, 10.0)
-    Mouse(viewer, iren)
+    iren = wire(viewer, pl, rt.stop)
     pad = Gamepad(None if cfg.gamepad == "auto" else cfg.gamepad) if cfg.gamepad != "off" else None
     if pad is not None and pad.present:
         rt.log.info("viewer: gamepad %s", pad.path)
     last = time.monotonic()
-    while rt.running and not getattr(pl, "_closed", False):
+    while rt.running and pl.render_window is not None:
         now = _pump(rt, viewer, 5)
         if pad is not None and pad.present:
             pad.apply(viewer, now - last)
         last = now
         viewer.step(now)
         iren.ProcessEvents()
-        if pl.render_window is None or getattr(pl.render_window, "GetNeverRendered", lambda: 0)():
-            break
     return 0
-
-

@@ -167,6 +167,7 @@ class Renderer:
         self.raw_actor = None
         self._raw_mesh = None
         self._grab = None
+        self._texts: dict = {}
 
     # -- texts
     @staticmethod
@@ -197,14 +198,20 @@ class Renderer:
         return t
 
     def set_texts(self, message: str = "", hud_lines=(), title: str | None = None) -> None:
+        """Centre message, HUD lines (upper right of the model view), optional title (upper left);
+        unchanged texts are not touched (VTK re-rasterizes a text whenever it is set)."""
         for view in self.views:
-            self.center[view].SetInput(message)
-            c = self.corner[view]
-            c.SetText(3, "\n".join(hud_lines) if (self.hud_visible and view == self.views[-1]) else "")
+            hud = "\n".join(hud_lines) if (self.hud_visible and view == self.views[-1]) else ""
             if self.compare:
-                c.SetText(2, ("live raw mesh (scan.view)" if view == (0, 0) else "animated body model"))
-            elif title is not None:
-                c.SetText(2, title)
+                title = "live raw mesh (scan.view)" if view == (0, 0) else "animated body model"
+            key = (message, hud, title)
+            if self._texts.get(view) == key:
+                continue
+            self._texts[view] = key
+            self.center[view].SetInput(message)
+            self.corner[view].SetText(3, hud)
+            if title is not None:
+                self.corner[view].SetText(2, title)
 
     # -- scene
     def set_room(self, room: Room) -> None:

@@ -28,7 +28,8 @@ class Imperfections:
 
     @classmethod
     def of(cls, x) -> "Imperfections":
-        """True/False (all on/off), an Imperfections, or a dict of the fields."""
+        """True/False (all on/off), an Imperfections, or a dict of the fields (fields not named
+        keep their default: on)."""
         if isinstance(x, Imperfections):
             return x
         if isinstance(x, dict):

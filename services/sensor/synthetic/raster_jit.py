@@ -203,3 +203,38 @@ def flying_pixels(z, person, rnd_kind, rnd_mix, jump, p_mix, p_drop, out):
                 elif r < p_mix + p_drop:
                     out[v, u] = np.inf
                 break
+
+
+@njit(cache=True, nogil=True)
+def shade_striped(fbuf, zbuf, bgz, faces, pu_all, pv_all, vcol, k, sy, sa, sb, period, win, img, mask):
+    """Like :func:`shade`, and where all three corners carry a stripe coordinate ``sy`` (N,)
+    (finite; rest-pose height, metres) the albedo is ``sa`` / ``sb`` (3,) BGR in alternate bands of
+    ``period`` metres, times the interpolated shading factor ``k`` (N,): crisp stripes at any
+    mesh resolution."""
+    u0, v0, u1, v1 = win
+    for v in range(v0, v1 + 1):
+        for u in range(u0, u1 + 1):
+            f = fbuf[v, u]
+            if f < 0 or zbuf[v, u] >= bgz[v, u]:
+                continue
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            x0, y0 = pu_all[a], pv_all[a]
+            x1, y1 = pu_all[b], pv_all[b]
+            x2, y2 = pu_all[c], pv_all[c]
+            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+            fu, fv = float(u), float(v)
+            w0 = ((x2 - x1) * (fv - y1) - (y2 - y1) * (fu - x1)) / area
+            w1 = ((x0 - x2) * (fv - y2) - (y0 - y2) * (fu - x2)) / area
+            w2 = 1.0 - w0 - w1
+            if np.isfinite(sy[a]) and np.isfinite(sy[b]) and np.isfinite(sy[c]):
+                y = w0 * sy[a] + w1 * sy[b] + w2 * sy[c]
+                kk = w0 * k[a] + w1 * k[b] + w2 * k[c]
+                band = int(np.floor(y / period)) % 2
+                for ch in range(3):
+                    x = (sa[ch] if band == 0 else sb[ch]) * kk
+                    img[v, u, ch] = np.uint8(min(max(x, 0.0), 255.0))
+            else:
+                for ch in range(3):
+                    x = w0 * vcol[a, ch] + w1 * vcol[b, ch] + w2 * vcol[c, ch]
+                    img[v, u, ch] = np.uint8(min(max(x, 0.0), 255.0))
+            mask[v, u] = True

@@ -237,22 +237,28 @@ def vertex_normals(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
-def shade_vertices(normals: np.ndarray, rgb: np.ndarray, to_light=(0.3, 0.5, -0.8)) -> np.ndarray:
-    """(N, 3) float32 BGR 0..255 from (N, 3) RGB uint8 and camera-space unit normals: Lambert
-    for a light above the camera (``to_light``: surface -> light, camera space) + ambient."""
+def shading(normals: np.ndarray, to_light=(0.3, 0.5, -0.8)) -> np.ndarray:
+    """(N,) float32 brightness factor from camera-space unit normals: Lambert for a light above
+    the camera (``to_light``: surface -> light, camera space) + ambient."""
     L = np.asarray(to_light, np.float32)
     L = L / np.linalg.norm(L)
-    lam = np.clip(normals @ L, 0, 1)
-    k = 0.5 + 0.55 * lam
+    return (0.5 + 0.55 * np.clip(normals @ L, 0, 1)).astype(np.float32)
+
+
+def shade_vertices(normals: np.ndarray, rgb: np.ndarray, to_light=(0.3, 0.5, -0.8)) -> np.ndarray:
+    """(N, 3) float32 BGR 0..255 from (N, 3) RGB uint8 and camera-space unit normals (see shading)."""
+    k = shading(normals, to_light)
     return (rgb[:, ::-1].astype(np.float32) * k[:, None]).clip(0, 255)
 
 
 def render_color(verts_depth_cam: np.ndarray, faces: np.ndarray, vcol_bgr: np.ndarray, calib: Calibration,
-                 background: np.ndarray, bg_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 background: np.ndarray, bg_z: np.ndarray, stripes=None) -> tuple[np.ndarray, np.ndarray]:
     """(colour image (H, W, 3) uint8 BGR, person mask (H, W) bool) of the person over
     ``background`` seen from the colour camera (vertices moved through the published extrinsics
     first). ``bg_z`` (H, W) metres is the background's depth in the colour camera (the person only
-    wins where nearer). ``vcol_bgr`` (N, 3) float32 shaded vertex colours."""
+    wins where nearer). ``vcol_bgr`` (N, 3) float32 shaded vertex colours. ``stripes``: optional
+    (k (N,) shading, stripe_y (N,), bgr_a (3,), bgr_b (3,), period_m) for crisp banded cloth
+    (compiled path only)."""
     vc = calib.depth_to_color(verts_depth_cam)
     img = background.copy()
     if _jit is not None:
@@ -263,7 +269,13 @@ def render_color(verts_depth_cam: np.ndarray, faces: np.ndarray, vcol_bgr: np.nd
         _jit.project(np.ascontiguousarray(vc, np.float64), float(c.cx_px), float(c.cy_px), float(c.fx_px),
                      float(c.fy_px), pu_all, pv_all)
         mask = np.zeros(z.shape, bool)
-        if win[2] >= win[0]:
+        if win[2] >= win[0] and stripes is not None:
+            k, sy, sa, sb, period = stripes
+            _jit.shade_striped(f, z, bg_z, faces, pu_all, pv_all, np.ascontiguousarray(vcol_bgr, np.float32),
+                               np.ascontiguousarray(k, np.float32), np.ascontiguousarray(sy, np.float32),
+                               np.asarray(sa, np.float64), np.asarray(sb, np.float64), float(period),
+                               np.array(win, np.int64), img, mask)
+        elif win[2] >= win[0]:
             _jit.shade(f, z, bg_z, faces, pu_all, pv_all, np.ascontiguousarray(vcol_bgr, np.float32),
                        np.array(win, np.int64), img, mask)
         return img, mask

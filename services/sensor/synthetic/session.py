@@ -163,8 +163,15 @@ class SyntheticSource:
                 "orientation_xyzw": quats_xyzw(placed.joint_rot), "tracking_state": states, "has_orientation": True}
         color = None
         if self.color:
-            vcol = self._vertex_bgr(placed)
-            color, _ = render.render_color(V, self.faces, vcol, cal, self._bgc, self._bgc_z)
+            n = render.vertex_normals(placed.vertices, self.faces)
+            shade = render.shading(n)
+            vcol = self.person.colors[:, ::-1].astype(np.float32) * shade[:, None]
+            stripes = None
+            sy = getattr(self.person, "stripe_y", None)
+            if sy is not None:
+                from bodycast.makehuman import STRIPE_PERIOD_M, STRIPE_RGB
+                stripes = (shade, sy, STRIPE_RGB[0, ::-1], STRIPE_RGB[1, ::-1], STRIPE_PERIOD_M)
+            color, _ = render.render_color(V, self.faces, vcol, cal, self._bgc, self._bgc_z, stripes)
         truth = None
         if self.truth:
             truth = {"vertices_m": np.ascontiguousarray(V, np.float32), "phase": phase, "facing": facing}
@@ -172,7 +179,3 @@ class SyntheticSource:
                 truth["faces"] = self.faces
         return SensorFrame(seq=k, stamp_ns=self.start_ns + int(round(k * 1e9 / self.fps)), bodies=[body],
                            color_bgr=color, depth_mm=depth_mm, body_index=body_index, truth=truth)
-
-    def _vertex_bgr(self, placed) -> np.ndarray:
-        n = render.vertex_normals(placed.vertices, self.faces)
-        return render.shade_vertices(n, self.person.colors)
