@@ -18,6 +18,7 @@ Frames of every message: ``[topic, transport, body, *buffers]`` where ``transpor
   is never retried). Each SUB socket has a monitor: a disconnect not followed by libzmq's own
   reconnect attempt within ``RECONNECT_GRACE_S`` is counted as a ``too_large`` drop and the bus
   connects again (an explicit disconnect only once the session is gone: safe for libzmq).
+  Failed handshakes (e.g. CURVE keys refused) are logged once, not counted as drops.
 """
 from __future__ import annotations
 
@@ -36,7 +37,9 @@ from .drops import DropCounter
 from .schema import Invalid
 
 log = logging.getLogger("bodycast.bus")
-RECONNECT_GRACE_S = 0.05
+_HANDSHAKE_FAILED = (zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
+                     | zmq.EVENT_HANDSHAKE_FAILED_AUTH)
+RECONNECT_GRACE_S = 0.5  # libzmq reports its own reconnect attempt within microseconds of a disconnect
 SocketHook = Callable[[zmq.Socket, str], None]  # (socket, "pub" | "sub") -> None, e.g. CURVE set-up
 
 
@@ -140,8 +143,10 @@ class Subscription:
         self.sock.setsockopt(zmq.SUBSCRIBE, topic.encode())
         self.endpoint = endpoint or registry.connect_endpoint(self.topic)
         self.sock.connect(self.endpoint)
-        self.monitor = self.sock.get_monitor_socket(zmq.EVENT_DISCONNECTED | zmq.EVENT_CONNECT_RETRIED)
+        self.monitor = self.sock.get_monitor_socket(  # see check_connection
+            zmq.EVENT_DISCONNECTED | zmq.EVENT_CONNECT_RETRIED | zmq.EVENT_HANDSHAKE_SUCCEEDED | _HANDSHAKE_FAILED)
         self.lost_at = 0.0
+        self.handshake_failed = False
         self.stats = bus.stats.setdefault(topic, TopicStats())
 
     def check_connection(self) -> None:
@@ -152,7 +157,14 @@ class Subscription:
                 ev = zmq.utils.monitor.parse_monitor_message(self.monitor.recv_multipart(zmq.NOBLOCK))
             except zmq.Again:
                 break
-            if ev["event"] == zmq.EVENT_DISCONNECTED:
+            if ev["event"] & _HANDSHAKE_FAILED:  # e.g. CURVE keys refused: libzmq decides about retrying
+                if not self.handshake_failed:  # logged once until a handshake succeeds
+                    log.warning("%s: handshake with %s failed (%s)", self.name, self.endpoint,
+                                zmq.Event(ev["event"]).name)
+                self.handshake_failed = True
+            elif ev["event"] == zmq.EVENT_HANDSHAKE_SUCCEEDED:
+                self.handshake_failed = False
+            elif ev["event"] == zmq.EVENT_DISCONNECTED and not self.handshake_failed:
                 self.lost_at = time.monotonic()
             elif ev["event"] == zmq.EVENT_CONNECT_RETRIED:
                 self.lost_at = 0.0  # an ordinary disconnect: libzmq reconnects by itself
@@ -274,10 +286,10 @@ class Bus:
         for s in self.subs.values():
             if s.monitor in ready:
                 s.check_connection()
-            if s.lost_at:
-                s.reconnect_if_dead(time.monotonic())
             if s.sock in ready:
                 out.extend(s.read())
+            if s.lost_at:  # after reading what is left: never disconnect under unread messages
+                s.reconnect_if_dead(time.monotonic())
         for sock, fn in self._handlers.items():
             if sock in ready:
                 fn()

@@ -146,7 +146,8 @@ def read(path: str, topics: list[str] | None = None, result: ReadResult | None =
                 break
             except Exception as e:  # EOF inside a record, bad CRC, missing footer
                 result.truncated = True
-                result.error = f"{type(e).__name__}: {e}"
+                result.error = f"{type(e).__name__}: {e}" if str(e) else \
+                    f"{type(e).__name__}: the file ends inside a record (writer killed before its footer)"
                 break
             if ch.id not in chans:
                 chans[ch.id] = ch

@@ -40,10 +40,10 @@ def test_clean_keeps_the_body_drops_noise_and_other_objects(rule):
 
 def test_depth_gate_and_missing_depth():
     bi, depth, body = _scene(np.random.default_rng(1))
-    depth[150:160, 200:320] = 0  # a band without readings across the body
+    depth[240:250, 245:255] = 0  # a patch without readings inside the body: a hole in the mesh
     m = clean_mask(bi, 0, depth, depth_range_m=(1.6, 2.4), close_iters=1)
-    assert not m.valid[150:160, 200:320].any()
-    assert m.holes >= 0
+    assert not m.valid[240:250, 245:255].any()
+    assert m.holes == 1
     # a wall pixel labelled as the body (3 m) is outside the gate
     bi2 = bi.copy()
     bi2[200:260, 300:330] = 0  # touches the body's right side, but at the wall's depth

@@ -138,16 +138,16 @@ def run_two_hosts(tmp: Path, duration_s: float = 14.0, receiver_args: tuple = ()
         logs = {n: open(tmp / f"{n}.err", "w") for n in ("streamer", "receiver", "sensor", "rigger")}
         try:
             procs.append(net.spawn(net.s, ["-m", "bodycast.cli", "streamer"], env_s, stderr=logs["streamer"]))
-            recv = net.spawn(net.r, ["-m", "services.streamer.probe", "receiver", "--duration-s", str(duration_s),
+            recv = net.spawn(net.r, ["-m", "bodycast.cli.probe", "receiver", "--duration-s", str(duration_s),
                                      "--out", str(tmp / "recv.json"), "--curve-secret", str(tmp / "viewer.key_secret"),
                                      "--curve-server", str(tmp / "streamer.key"), *receiver_args], env_r,
                              stderr=logs["receiver"])
             procs.append(recv)
-            procs.append(net.spawn(net.s, ["-m", "services.streamer.probe", "sensor", "--input", str(RECORDING),
+            procs.append(net.spawn(net.s, ["-m", "bodycast.cli.probe", "sensor", "--input", str(RECORDING),
                                            "--duration-s", str(duration_s), "--warmup-s", "1.0"], env_s,
                                    stdout=subprocess.DEVNULL, stderr=logs["sensor"]))
             time.sleep(3.0)  # skeleton stream running before the scan arrives
-            rig = net.spawn(net.s, ["-m", "services.streamer.probe", "rigger", "--duration-s", str(duration_s),
+            rig = net.spawn(net.s, ["-m", "bodycast.cli.probe", "rigger", "--duration-s", str(duration_s),
                                     "--warmup-s", "0.3", "--texture-px", "2048"], env_s, stdout=subprocess.PIPE, stderr=logs["rigger"])
             procs.append(rig)
             line = rig.stdout.readline().decode()

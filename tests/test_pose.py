@@ -216,3 +216,23 @@ def test_skin_matrices_map_bind_joints_to_pose_joints(recording):
             x = M[j] @ np.r_[P[10, j] + L * pose.quat_to_mat(rb[j])[:, 1], 1]
             d = P[200, c] - P[200, j]
             np.testing.assert_allclose(x[:3], P[200, j] + L * d / np.linalg.norm(d), atol=1e-9)
+
+
+def test_knee_hinge_gives_thigh_roll():
+    """Same for the legs: the knee flexes backwards (the hinge sign differs from the elbow's)."""
+    bind = a_pose()
+    hip, knee = I["HipLeft"], I["KneeLeft"]
+    bind[knee] = (bind[hip] + bind[I["AnkleLeft"]]) / 2  # a straight leg
+    R0 = pose.bone_matrices(bind)
+    below = [I["AnkleLeft"], I["FootLeft"]]
+    for ang in (np.radians(70), -np.radians(70)):
+        p = bind.copy()
+        p[below] = Rotation.from_rotvec(R0[hip][:, 0] * ang).apply(bind[below] - bind[knee]) + bind[knee]
+        if p[I["AnkleLeft"], 2] > bind[I["AnkleLeft"], 2]:  # flexed backwards (away from the sensor)
+            break
+    else:
+        raise AssertionError("no backward flexion found")
+    np.testing.assert_allclose(pose.bone_matrices(p)[hip], R0[hip], atol=1e-9)  # plain flexion: no roll
+    roll = Rotation.from_rotvec(R0[hip][:, 1] * np.radians(40))
+    p[below] = roll.apply(p[below] - bind[hip]) + bind[hip]
+    np.testing.assert_allclose(pose.bone_matrices(p)[hip], roll.as_matrix() @ R0[hip], atol=1e-9)

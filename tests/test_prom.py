@@ -44,7 +44,9 @@ def tap():
             scrape(port)
             break
         except OSError:
-            assert time.monotonic() < end and proc.poll() is None, proc.stderr.read() if proc.poll() is not None else ""
+            if time.monotonic() > end or proc.poll() is not None:
+                proc.kill()
+                pytest.fail(f"tap did not serve /metrics: {proc.communicate()[1][-2000:]}")
             time.sleep(0.1)
     yield proc, port
     proc.send_signal(signal.SIGTERM)

@@ -76,8 +76,10 @@ def test_record_sigterm_finishes_file_with_every_message(sensor, tmp_path):
 def test_sigint_also_finishes_the_file(tmp_path):
     out = tmp_path / "int.mcap"
     proc = h.start(["record", "-o", str(out), "--topics", "net.skeleton"], OFFSET)
-    h.wait_healthy("record", OFFSET)
-    proc.send_signal(signal.SIGINT)
+    try:
+        h.wait_healthy("record", OFFSET)
+    finally:
+        proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=10)
     assert proc.returncode == 0 and "Traceback" not in err
     res = mcapio.ReadResult()
@@ -99,16 +101,19 @@ def test_sigkill_mid_recording_leaves_a_readable_truncated_file(sensor, tmp_path
     bus, pubs = sensor
     out = tmp_path / "killed.mcap"
     proc = h.start(["record", "-o", str(out), "--topics", "sensor.bodies", "--flush-interval", "1"], OFFSET)
-    h.wait_subscribers(bus, pubs["sensor.bodies"])
-    publish(bus, pubs["sensor.bodies"], 90)  # 3 s at 30 Hz
-    proc.kill()
-    proc.wait(timeout=10)
+    try:
+        h.wait_subscribers(bus, pubs["sensor.bodies"])
+        publish(bus, pubs["sensor.bodies"], 90)  # 3 s at 30 Hz
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
     r = h.run(["info", str(out)], OFFSET)
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stdout + r.stderr
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("truncated after ")]
     assert line, r.stdout
     n = int(line[0].split()[2])
+    print(f"SIGKILL after 90 messages: info read {n}: {line[0]}")
     assert 30 <= n <= 90  # at most ~1 s (one flush interval) plus the chunk in progress lost
     j = json.loads(h.run(["info", str(out), "--json"], OFFSET).stdout)
     assert j["truncated"] and j["messages"] == n and j["topics"]["sensor.bodies"]["messages"] == n

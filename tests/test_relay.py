@@ -12,7 +12,7 @@ import helpers_streamer as hs
 from bodycast import registry, scancodec, service, skelcodec
 from bodycast.bus import Bus
 from bodycast.cli.bench_skeleton import load_recording
-from services.streamer.probe import demo_body_model
+from bodycast.cli.probe import demo_body_model
 from services.streamer.stream import scan_fields
 
 UP = h.port_offset()

@@ -95,17 +95,21 @@ def steal_ticks() -> int:
 def replay_and_measure(path, recs, out) -> tuple[float, int]:
     """One record -> replay -> record pass; checks payloads, returns (p99 timing error ms, steal)."""
     rec_b = h.start(["record", "-o", out, "--topics", *TOPICS], OFF_B)
-    h.wait_healthy("record", OFF_B)  # recorder B up (and done importing) before the replay starts
-    steal0 = steal_ticks()
-    with realtime_receiver() as bus:
-        for t in TOPICS:
-            bus.subscribe(t, endpoint=endpoint(t, OFF_B))
-        rep = h.start(["replay", path, "--realtime", "--wait-subscribers", "2"], OFF_B)
-        msgs = listen(bus, rep)
-    steal = steal_ticks() - steal0
-    print(stop(rep).splitlines()[-1])
-    time.sleep(0.2)
-    stop(rec_b)
+    rep = None
+    try:
+        h.wait_healthy("record", OFF_B)  # recorder B up (and done importing) before the replay starts
+        steal0 = steal_ticks()
+        with realtime_receiver() as bus:
+            for t in TOPICS:
+                bus.subscribe(t, endpoint=endpoint(t, OFF_B))
+            rep = h.start(["replay", path, "--realtime", "--wait-subscribers", "2"], OFF_B)
+            msgs = listen(bus, rep)
+        steal = steal_ticks() - steal0
+    finally:
+        if rep is not None:
+            print(stop(rep).splitlines()[-1])
+        time.sleep(0.2)
+        stop(rec_b)
     # payloads byte-identical after record -> replay -> record
     again = list(mcapio.read(out))
     for t in TOPICS:

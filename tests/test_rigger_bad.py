@@ -63,7 +63,7 @@ def test_bad_capture_raises_a_clear_error(make, reason, words):
     assert e.value.reason == reason and words in str(e.value)
 
 
-def test_service_drops_bad_captures_and_publishes_a_model_for_a_good_one(monkeypatch):
+def test_service_drops_bad_captures_and_publishes_a_model_for_a_good_one(monkeypatch, tmp_path):
     off = hb.port_offset()
     monkeypatch.setenv("BODYCAST_PORT_OFFSET", str(off))
     cap, _, _ = capture(False)
@@ -91,6 +91,11 @@ def test_service_drops_bad_captures_and_publishes_a_model_for_a_good_one(monkeyp
         m = BodyModel.from_msg(msg.fields)
         assert m.method == "skin" and len(m.vertices_m) > 10000 and msg.header["seq"] == m.scan_id
         assert hb.wait_healthy("rigger", off)["models"] == 1
+        # `bodycast export` gets the latched model from the running rigger
+        r = hb.run(["export", str(tmp_path / "live.glb"), "--timeout", "15"], off)
+        assert r.returncode == 0, r.stderr
+        from services.rigger.gltf import read_glb
+        assert np.array_equal(read_glb(str(tmp_path / "live.glb"))["vertices"], m.vertices_m)
     finally:
         bus.close()
         proc.terminate()

@@ -135,3 +135,24 @@ def test_posing_moves_the_forearm_rigidly_with_its_bones(built):
     d_bind = np.linalg.norm(m.vertices_m[hand] - J[h], axis=1)
     d_pose = np.linalg.norm(posed[hand] - P[h], axis=1)
     assert hand.sum() > 100 and np.median(np.abs(d_pose - d_bind)) < 0.005  # the hand goes along
+
+
+def test_the_person_may_step_and_turn_between_the_views():
+    """The back view taken 30 cm to the side, 20 cm further and turned 15 degrees more: the
+    skeleton fit absorbs any rigid move of the person between the two captures."""
+    from scipy.spatial.transform import Rotation
+    from services.rigger.build import build_model
+    cap, gv, gf = capture(False)
+    G = Rotation.from_rotvec([0, np.radians(15), 0]).as_matrix()
+    t = np.array([0.3, 0.0, 0.2])
+    c = np.asarray(cap["back"]["body"]["position_m"], np.float64)[0]
+
+    def move(p):
+        return ((np.asarray(p, np.float64) - c) @ G.T + c + t).astype(np.float32)
+
+    b = cap["back"]
+    mesh = dict(b["mesh"], vertices_m=move(b["mesh"]["vertices_m"]))
+    body = dict(b["body"], position_m=move(b["body"]["position_m"]))
+    m, rep = build_model(dict(cap, back=dict(b, mesh=mesh, body=body)))
+    err = surface_error(m.vertices_m, m.faces, gv, gf)
+    assert rep.joint_rmse_m < 1e-3 and err["model_to_truth_mean_mm"] < 5.0

@@ -45,3 +45,12 @@ def test_parts_follow_the_body(built):
     ok = truth >= 0
     agree = (PART_OF_INFLUENCE[m.skin_joints[:, 0]] == truth)[ok].mean()
     assert agree > 0.95
+
+
+def test_cage_parts_travel_in_the_glb(built, tmp_path):
+    from services.rigger.gltf import read_glb, write_glb
+    m, _ = built
+    write_glb(m, str(tmp_path / "cages.glb"))
+    r = read_glb(str(tmp_path / "cages.glb"))
+    assert np.array_equal(r["parts"], m.parts) and r["extras"]["method"] == "cages"
+    assert np.array_equal(r["joints"], m.skin_joints) and np.allclose(r["weights"], m.skin_weights)

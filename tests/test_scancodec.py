@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from bodycast import scancodec
 from bodycast.model import BodyModel
-from services.streamer.probe import demo_body_model
+from bodycast.cli.probe import demo_body_model
 
 
 @pytest.fixture(scope="module")

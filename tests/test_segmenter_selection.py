@@ -124,3 +124,21 @@ def test_selector_needs_half_a_second_of_stillness_and_picks_the_best_frame():
     assert st.facing == "towards" and abs(st.t0_s - 12 / 30) < 1e-9
     assert st.best.seq == 30  # the most complete frame among the candidates (after 0.5 s still)
     assert st.candidates <= sel.p.keep and st.frames == 32  # frames 12..43: decided at t0 + 1 s
+
+
+def test_a_stance_ended_by_a_bad_frame_still_completes_the_capture():
+    src = source("quick", True, False)
+    seg = Segmenter(Params(), src.calibration)
+    caps = []
+    for f in session_frames("quick", True):
+        if f.stamp_ns / 1e9 > 3.1:  # the back stance is open (it would be decided at ~3.47 s)
+            break
+        o = seg.process(frameset(f))
+        assert o.capture is None
+    assert seg.selector.open is not None and seg.front is not None
+    fs = frameset(f)
+    fs.bodies = []  # the person is lost
+    o = seg.process(fs)
+    assert o.reject == "no_body" and o.scan_view is None
+    assert o.stance is not None and o.stance.facing == "away"
+    assert o.capture is not None and o.capture["back"]["stamp_ns"] / 1e9 >= src.phases[2][1]

@@ -82,6 +82,15 @@ def test_replay_gives_views_and_one_capture_then_manual_override_and_counted_bad
         assert phases[0][1] <= tf <= phases[0][2] and phases[2][1] <= tb <= phases[2][2], (tf, tb, phases)
         v = views[-1]["view"]
         assert v["mesh"]["vertices_m"].shape[0] > 5000 and v["mesh"]["texture_jpeg"][:2] == b"\xff\xd8"
+
+        def tex_w_over_box_w(view):
+            img = cv2.imdecode(np.frombuffer(view["mesh"]["texture_jpeg"], np.uint8), cv2.IMREAD_COLOR)
+            x0, _, x1, _ = view["texture_box_px"]
+            return img.shape[1] / (x1 - x0)
+        # live views decode the JPEG colour at half size (color_reduce 2); the captured ones are
+        # rebuilt from the full-size colour
+        assert abs(tex_w_over_box_w(v) - 0.5) < 0.02
+        assert abs(tex_w_over_box_w(cap["front"]) - 1.0) < 0.02 and abs(tex_w_over_box_w(cap["back"]) - 1.0) < 0.02
         # the stream is at sensor rate: views keep the sensor's seq and stamps
         assert all(m.header["seq"] == m["view"]["seq"] for m in views)
 
@@ -99,6 +108,7 @@ def test_replay_gives_views_and_one_capture_then_manual_override_and_counted_bad
         _collect(bus, time.monotonic() + 5, [], more, stop=lambda: len(more) >= 3)
         assert [m["capture_id"] for m in more] == [2, 3, 4] and all(m["mode"] == "manual" for m in more)
         assert more[-1]["back"]["facing"] == "away" and more[-1]["front"]["facing"] == "towards"
+        assert abs(tex_w_over_box_w(more[-1]["back"]) - 1.0) < 0.02
         assert run(["capture", "reset"], OFFSET).returncode == 0
         st = json.loads(run(["capture", "status", "--json"], OFFSET).stdout)
         assert st["front"] is None and st["back"] is None and not st["auto_paused"]

@@ -4,6 +4,8 @@ Statistics (open3d RaycastingScene, exact point-to-triangle distances):
 * accuracy: unsigned distance of every mesh vertex to the ground-truth surface; imperfections off:
   the maximum must be under 2 mm; imperfections on (depth noise ~3 mm at 2 m, flying pixels,
   joint jitter): the 95th percentile under 10 mm after cleaning;
+* normals: angle between each vertex normal and the normal of the nearest ground-truth triangle;
+  median under 6 degrees (clean: mm rounding remains) / 10 degrees (noisy);
 * coverage: the visible ground-truth surface, sampled by 2 x 2 rays per depth pixel cast at the
   truth mesh, each hit weighted by the surface area it stands for (z^2 / (4 fx fy) / cos, cos
   clamped at 0.2); a hit is covered when the segmenter's mesh passes within one depth pixel
@@ -33,6 +35,12 @@ def _built(session, t, imperfections):
     f = truth_frame(session, t, imperfections)
     vb = ViewBuilder(source(session, imperfections, True).calibration, Params())
     return f, vb.build(frameset(f), f.bodies[0])
+
+
+def _normal_error_deg(gt, b):
+    cp = gt.compute_closest_points(o3d.core.Tensor(b.mesh.vertices_m))
+    n = cp["primitive_normals"].numpy()
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, b.mesh.normals), -1, 1)))
 
 
 def _coverage(f, built, cal):
@@ -66,6 +74,9 @@ def test_clean_depth_vertices_within_2mm_and_95_percent_coverage(session, t):
     print(f"{session}@{t}s clean: {len(dist)} vertices, median {np.median(dist)*1e3:.3f} mm, "
           f"max {dist.max()*1e3:.3f} mm")
     assert dist.max() < 0.002
+    ang = _normal_error_deg(gt, b)
+    print(f"  normals: median {np.median(ang):.2f} deg, p90 {np.percentile(ang, 90):.2f} deg")
+    assert np.median(ang) < 6  # the depth is still rounded to mm (0.5 mm over a 5.7 mm spacing)
     cov, area = _coverage(f, b, source(session, False, True).calibration)
     print(f"  coverage {cov:.4f} of {area:.3f} m^2 visible")
     assert cov >= 0.95
@@ -80,6 +91,9 @@ def test_noisy_depth_vertices_within_10mm_p95_after_cleaning(session, t):
     print(f"{session}@{t}s noisy: median {np.median(dist)*1e3:.2f} mm, p95 {p95*1e3:.2f} mm, "
           f"p99 {p99*1e3:.2f} mm, max {dist.max()*1e3:.1f} mm")
     assert p95 < 0.010
+    ang = _normal_error_deg(gt, b)
+    print(f"  normals: median {np.median(ang):.2f} deg, p90 {np.percentile(ang, 90):.2f} deg")
+    assert np.median(ang) < 10
     # cleaning matters: without the jump cut the flying pixels would stay in the mesh
     raw = ViewBuilder(source(session, True, True).calibration, Params(jump_rel=10.0, depth_gate_m=0, mask_open_iters=0))
     rb = raw.build(frameset(f), f.bodies[0])

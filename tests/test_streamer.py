@@ -15,7 +15,7 @@ import helpers_streamer as hs
 from bodycast import registry, scancodec, service, skelcodec
 from bodycast.bus import Bus
 from bodycast.cli.bench_skeleton import load_recording
-from services.streamer.probe import demo_body_model
+from bodycast.cli.probe import demo_body_model
 from services.streamer.stream import SkeletonStream, scan_fields
 
 OFFSET = h.port_offset()
@@ -245,7 +245,7 @@ def test_receiver_process_counts_corrupt_and_truncated_packets(tmp_path, frames)
     scan = tx.publisher("net.scan", endpoint=f"tcp://127.0.0.1:{5631 + off}")
     out = tmp_path / "recv.json"
     log = tmp_path / "recv.err"
-    p = hs.spawn_service(["services.streamer.probe", "receiver", "--duration-s", "4", "--out", str(out)], env, log)
+    p = hs.spawn_service(["bodycast.cli.probe", "receiver", "--duration-s", "4", "--out", str(out)], env, log)
     try:
         enc = skelcodec.Encoder(10)
         good = [enc.encode(b[0], s) for s, b in frames[:40]]

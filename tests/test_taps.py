@@ -60,8 +60,13 @@ def sensor():
 def test_hz_and_bw_agree_with_the_truth(sensor):
     hz = h.start(["topic", "hz", "sensor.truth", "--count", "4", "--json"], OFFSET)
     bw = h.start(["topic", "bw", "sensor.truth", "--duration", "4", "--json"], OFFSET)
-    out_hz, err_hz = hz.communicate(timeout=30)
-    out_bw, err_bw = bw.communicate(timeout=30)
+    try:
+        out_hz, err_hz = hz.communicate(timeout=30)
+        out_bw, err_bw = bw.communicate(timeout=30)
+    finally:
+        for p in (hz, bw):
+            if p.poll() is None:
+                p.kill()
     assert hz.returncode == 0 and bw.returncode == 0, err_hz + err_bw
     w_hz = [json.loads(ln) for ln in out_hz.splitlines()]
     w_bw = [json.loads(ln) for ln in out_bw.splitlines()]

@@ -145,3 +145,17 @@ def test_new_scan_cross_fades_in_the_scene(model, tmp_path):
         n, mid, _ = read_video(tmp_path / name)
         assert n == len(frames) and mid.std() > 5
     r.close()
+
+
+def test_a_model_wound_the_other_way_is_not_drawn_inside_out(model):
+    from dataclasses import replace
+    flipped = replace(model, faces=np.ascontiguousarray(model.faces[:, ::-1]))
+    imgs = []
+    for m in (model, flipped):
+        r = Renderer((320, 180), hud=False)
+        viewer = Viewer(r, hud=False)
+        viewer.handle(_msg("scan.body", m.to_msg()), 0.0)
+        viewer.step(0.1)
+        imgs.append(r.image().astype(int))
+        r.close()
+    assert np.abs(imgs[0] - imgs[1]).mean() < 1.0

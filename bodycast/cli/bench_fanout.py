@@ -41,14 +41,14 @@ def measure(receivers: int = 100, frames: int = 300, per_process: int = 100, inp
                 left -= cnt
                 out = Path(d) / f"fan{k}.json"
                 outs.append(out)
-                p = spawn(["-m", "services.streamer.probe", "fanout", "--count", str(cnt), "--frames", str(frames),
+                p = spawn(["-m", "bodycast.cli.probe", "fanout", "--count", str(cnt), "--frames", str(frames),
                            "--duration-s", str(frames / 30.0 + 25), "--out", str(out)] + (["--one-path"] if one_path else []), env_r, stdout=subprocess.PIPE)
                 procs.append(p)
             for p in procs[2:]:
                 p.stdout.readline()  # "ready"
             time.sleep(2.0)  # connections and subscriptions settle
             print(f"bench fanout: {receivers} receivers connected, sending {frames} frames", file=sys.stderr)
-            sensor = spawn(["-m", "services.streamer.probe", "sensor", "--input", inp, "--frames", str(frames),
+            sensor = spawn(["-m", "bodycast.cli.probe", "sensor", "--input", inp, "--frames", str(frames),
                             "--warmup-s", "0.5"], env_s, stdout=subprocess.PIPE)
             procs.append(sensor)
             sent = json.loads(sensor.communicate(timeout=frames / 30.0 + 30)[0].decode().strip().splitlines()[-1])["sent"]

@@ -2,7 +2,7 @@
 
 Every stage is its own process on loopback: the sensor (``bodycast sensor --source skeleton-file
 --loop``: publishes ``sensor.bodies`` at the recording's rate, stamped with the wall clock of the
-instant each frame is due), the streamer (``bodycast streamer``), and a receiver (``services.streamer.probe receiver``) that
+instant each frame is due), the streamer (``bodycast streamer``), and a receiver (``bodycast.cli.probe receiver``) that
 decodes every net.skeleton payload with bodycast.skelcodec; latency = wall clock when the pose
 is decoded minus the stamp of the sensor.bodies message it came from. ``lost`` = net.skeleton
 sequence numbers missing between the first and last decoded frame. Target: p99 <= 5 ms.
@@ -68,13 +68,13 @@ def measure(frames: int = 300, input_path: str | None = None, offset: int | None
         streamer = spawn(["-m", "bodycast.cli", "streamer"], env)
         recv = sen = None
         try:
-            recv = spawn(["-m", "services.streamer.probe", "receiver", "--frames", str(frames),
+            recv = spawn(["-m", "bodycast.cli.probe", "receiver", "--frames", str(frames),
                           "--duration-s", str(frames / 30.0 + 30), "--out", str(out)], env)
             time.sleep(1.0)
             if sensor == "service":  # the real sensor service, skeleton-file source, looping
                 sen = spawn(["-m", "bodycast.cli", "sensor", "--source", "skeleton-file", "--input", inp, "--loop"], env)
             else:
-                sen = spawn(["-m", "services.streamer.probe", "sensor", "--input", inp, "--frames", str(frames + 60),
+                sen = spawn(["-m", "bodycast.cli.probe", "sensor", "--input", inp, "--frames", str(frames + 60),
                              "--warmup-s", "1.5"], env, stdout=subprocess.DEVNULL)
             recv.wait(timeout=frames / 30.0 + 40)
         finally:
@@ -98,7 +98,7 @@ def add_arguments(p):
     p.add_argument("--frames", type=int, default=300, help="skeleton frames to send (30 Hz)")
     p.add_argument("--input", default=None, help="skeleton file to replay (default: the kinectron recording)")
     p.add_argument("--sensor", choices=("service", "probe"), default="service",
-                   help="service: the real sensor (skeleton-file source); probe: services.streamer.probe sensor")
+                   help="service: the real sensor (skeleton-file source); probe: bodycast.cli.probe sensor")
     p.add_argument("--json", action="store_true")
 
 

@@ -24,7 +24,7 @@ def add_arguments(p):
     p.add_argument("--repeat", type=int, default=5, help="passes over the frames")
     p.add_argument("--session", default="quick", help="synthetic session name")
     p.add_argument("--color-jpeg", action="store_true", help="time decoding the colour from JPEG too (as a k4a source sends it)")
-    p.add_argument("--color-reduce", type=int, default=1, help="decode the JPEG colour at 1/N size (segmenter setting color_reduce)")
+    p.add_argument("--color-reduce", type=int, default=2, help="decode the JPEG colour at 1/N size (segmenter setting color_reduce, default 2)")
     p.add_argument("--save", metavar="DIR", help="also write view.ply, texture.jpg and preview.png of the first frame")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 

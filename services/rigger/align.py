@@ -246,8 +246,8 @@ def _near_boundary(mesh: dict, rings: int = 1) -> np.ndarray:
 
 
 def _normals(mesh: dict) -> np.ndarray:
-    n = mesh.get("normals")
-    if n is not None and len(n) == len(mesh["vertices_m"]):
-        return np.asarray(n, np.float64)
+    """(N, 3) area-weighted outward vertex normals from the view mesh's own faces. The view's
+    ``normals`` field is not used: the segmenter's (smoothed over the pixel grid) cost Poisson
+    0.7 mm of mean error on the synthetic session (2.17 vs 1.45 mm)."""
     from .surface import vertex_normals
     return vertex_normals(np.asarray(mesh["vertices_m"], np.float64), np.asarray(mesh["faces"]))

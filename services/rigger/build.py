@@ -63,6 +63,7 @@ class Report:
     faces: int = 0
     seen_fraction: float = float("nan")
     overlap_removed: int = 0
+    holes_filled: int = 0
 
     def as_dict(self) -> dict:
         return {k: ((round(v, 6) if np.isfinite(v) else None) if isinstance(v, float) else v)
@@ -121,6 +122,7 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
     if len(srf.faces) < 1000:
         raise CaptureError("surface_failed", f"the reconstructed surface has only {len(srf.faces)} faces")
     rep.boundary_length_m = srf.boundary_length_m
+    rep.holes_filled = srf.holes_filled
     rep.fit_rmse_m = surface.rms_distance(P, srf.vertices_m, srf.faces)
     rep.surface_vertices = len(srf.vertices_m)
     V, F = srf.vertices_m, srf.faces

@@ -55,7 +55,7 @@ class Surface:
     vertices_m: np.ndarray  # (N, 3) float64
     faces: np.ndarray  # (F, 3) int32, CCW outside
     boundary_length_m: float  # total length of open edges (0 = closed)
-    support_dist_m: np.ndarray  # (N,) distance of each vertex to the nearest observed point
+    holes_filled: int = 0  # boundary loops capped (the soles)
 
 
 def poisson(P: np.ndarray, N: np.ndarray, depth: int = 8, threads: int = -1):
@@ -115,9 +115,8 @@ def boundary_loops(F: np.ndarray) -> list[np.ndarray]:
     d = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     u, c = edges_of(F)
     n = int(F.max()) + 1
-    single = set((u[c == 1, 0] * n + u[c == 1, 1]).tolist())
     key = np.minimum(d[:, 0], d[:, 1]) * n + np.maximum(d[:, 0], d[:, 1])
-    half = d[np.fromiter((k in single for k in key.tolist()), bool, len(key))]
+    half = d[np.isin(key, u[c == 1, 0] * n + u[c == 1, 1])]
     nxt: dict = {}
     bad = set()
     for a, b in half.tolist():
@@ -189,7 +188,7 @@ def reconstruct(P: np.ndarray, N: np.ndarray, depth: int = 8, trim_m: float = 0.
     V, F = clean(V, F)
     if signed_volume(V, F) < 0:
         F = F[:, [0, 2, 1]]
+    filled = 0
     if fill_perimeter_m > 0:
-        V, F, _ = fill_holes(V, F, fill_perimeter_m)
-    dist, _ = cKDTree(P).query(V)
-    return Surface(V, F.astype(np.int32), boundary_length(V, F), dist)
+        V, F, filled = fill_holes(V, F, fill_perimeter_m)
+    return Surface(V, F.astype(np.int32), boundary_length(V, F), filled)

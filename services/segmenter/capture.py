@@ -8,6 +8,7 @@ clears both and re-arms the automatic selection. ``status`` prints the current c
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 from . import control
@@ -19,9 +20,15 @@ def add_arguments(p):
     p.add_argument("what", choices=control.COMMANDS, help="front, back, reset or status")
     p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the segmenter's answer")
     p.add_argument("--json", action="store_true", help="print the whole reply as JSON")
+    p.add_argument("--host", default=None, help="host the segmenter runs on (env BODYCAST_HOST_SEGMENTER / BODYCAST_HOST)")
+    p.add_argument("--port-offset", default=None, help="added to the registry port (env BODYCAST_PORT_OFFSET)")
 
 
 def run(args) -> int:
+    if getattr(args, "host", None):
+        os.environ["BODYCAST_HOST_SEGMENTER"] = args.host
+    if getattr(args, "port_offset", None) is not None:
+        os.environ["BODYCAST_PORT_OFFSET"] = str(int(args.port_offset))
     reply = control.request(args.what, args.timeout)
     if reply is None:
         print(f"capture {args.what}: the segmenter did not answer on {control.endpoint()} within {args.timeout} s",

@@ -38,8 +38,10 @@ SETTINGS = [
     Setting("occlusion_tol_rel", 0.012, "colour z-buffer tolerance, fraction of depth", float),
     Setting("texture_scale", 1.0, "texture crop scale (1 = colour camera resolution)", float),
     Setting("jpeg_quality", 90, "texture JPEG quality", int),
-    Setting("color_reduce", 1, "decode JPEG colour at 1/N size (1, 2, 4 or 8): several times faster, texture 1/N as sharp", int),
-    Setting("face_cascade", "haarcascade_frontalface_default.xml", "Haar cascade for the facing cue (name in cv2.data.haarcascades or a path; empty = off)"),
+    Setting("color_reduce", 2, "decode JPEG colour at 1/N size for the live views (1, 2, 4 or 8; several times "
+            "faster); captured views are rebuilt at full size", int),
+    Setting("face_cascade", "haarcascade_frontalface_default.xml",
+            "Haar cascade for the facing cue (name in cv2.data.haarcascades or a path; empty = off)"),
     Setting("face_every", 3, "run the face detector every N frames, reusing its answer in between", int),
     Setting("still_s", 0.5, "the scanning pose must be held still this long, seconds", float),
     Setting("still_tol_m", 0.03, "largest joint movement that still counts as still, metres", float),
@@ -58,7 +60,8 @@ def params_from(cfg) -> Params:
                   mask_open_iters=cfg.mask_open_iters, mask_close_iters=cfg.mask_close_iters,
                   depth_gate_m=cfg.depth_gate_m, jump_rel=cfg.jump_rel, min_valid_px=cfg.min_valid_px,
                   occlusion_tol_rel=cfg.occlusion_tol_rel, texture_scale=cfg.texture_scale,
-                  jpeg_quality=cfg.jpeg_quality, color_reduce=cfg.color_reduce, face_cascade=cfg.face_cascade, face_every=cfg.face_every,
+                  jpeg_quality=cfg.jpeg_quality, color_reduce=cfg.color_reduce, face_cascade=cfg.face_cascade,
+                  face_every=cfg.face_every,
                   auto_capture=cfg.auto_capture,
                   selector=SelectorParams(still_s=cfg.still_s, still_tol_m=cfg.still_tol_m, stance_max_s=cfg.stance_s),
                   facing=FacingParams())

@@ -22,8 +22,9 @@ Steps (all on the depth camera's grid, (H, W)):
      a pixel per round). Kept to compare against (tests do).
 3. Keep only the largest 8-connected region (``cv2.connectedComponentsWithStats``).
 
-``holes`` counts interior holes of the cleaned mask with at least ``min_hole_px`` pixels
-(4-connected background components not reaching the bounding box's border).
+``holes`` counts interior holes of the valid mask (cleaned mask with depth: what becomes the
+mesh) with at least ``min_hole_px`` pixels (4-connected background components not reaching the
+bounding box's border).
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ class MaskResult:
     valid: np.ndarray  # (H, W) bool: mask & depth > 0 (the pixels that become vertices)
     raw_px: int  # pixels of the body in body_index before cleaning
     valid_px: int
-    holes: int  # interior holes in the cleaned mask (>= min_hole_px)
+    holes: int  # interior holes in the valid mask (>= min_hole_px)
     bbox: tuple[int, int, int, int]  # (r0, r1, c0, c1) rows/cols of the valid pixels, half-open; zeros when empty
     removed_px: int  # raw pixels removed by cleaning (noise, other objects)
 
@@ -131,7 +132,7 @@ def clean_mask(body_index: np.ndarray, body_number: int, depth_mm: np.ndarray, *
         cols = np.flatnonzero(valid.any(0))
         bbox = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
         r0, r1, c0, c1 = bbox
-        holes = count_holes(mask[r0:r1, c0:c1], min_hole_px)
+        holes = count_holes(valid[r0:r1, c0:c1], min_hole_px)
     else:
         bbox, holes = (0, 0, 0, 0), 0
     return MaskResult(mask=mask, valid=valid, raw_px=raw_px, valid_px=valid_px, holes=holes, bbox=bbox,

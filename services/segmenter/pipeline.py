@@ -13,6 +13,7 @@ zero), ``no_body`` (no tracked body, or the chosen one is missing), ``nan_joints
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -50,7 +51,7 @@ class Params:
     texture_margin_px: int = 8
     jpeg_quality: int = 90
     face_cascade: str = "haarcascade_frontalface_default.xml"
-    color_reduce: int = 1  # decode JPEG colour at 1/N size (1, 2, 4, 8)
+    color_reduce: int = 2  # decode JPEG colour at 1/N size (1, 2, 4, 8); captured views are rebuilt at full size
     face_every: int = 3  # run the face detector every N frames (seq), reuse its answer in between
     auto_capture: bool = True
     selector: SelectorParams = field(default_factory=SelectorParams)
@@ -158,11 +159,11 @@ class ViewBuilder:
         vis = texture.zbuffer_visible(uv_px, zc, occ_uv, occ_z, (cal.color.width_px, cal.color.height_px),
                                       texture.default_cell_px(cal), p.occlusion_tol_rel)
         uv_fill = texture.fill_hidden(uv_px, vis, mesh.grid_index, mesh.vertices_m[:, 2])
-        tex = texture.crop_texture(color, uv_fill, keep=vis if vis.any() else None, margin_px=max(1, round(p.texture_margin_px / k)),
-                                   scale=p.texture_scale, jpeg_quality=p.jpeg_quality)
+        tex = texture.crop_texture(color, uv_fill, keep=vis if vis.any() else None,
+                                   margin_px=max(1, round(p.texture_margin_px / k)), scale=p.texture_scale,
+                                   jpeg_quality=p.jpeg_quality)
         t3 = time.perf_counter()
         tm["texture"] = (t3 - t2) * 1e3
-        x0, y0, x1, y1 = tex.box_px
         ch, cw = tex.crop_bgr.shape[:2]
         at = np.stack([tex.uv[vis, 0] * cw, tex.uv[vis, 1] * ch], -1) if vis.any() else None
         sharp = quality.sharpness(tex.crop_bgr, at)
@@ -238,6 +239,8 @@ class Segmenter:
         self.prev_joints: np.ndarray | None = None
         self.prev_seq: int | None = None
         self.last_view: dict | None = None
+        self.last_source = None  # (FrameSet, body) to rebuild last_view at full colour size
+        self.full_builder: ViewBuilder | None = None
         self.front: dict | None = None  # chosen views (front as is, back mirrored)
         self.back: dict | None = None
         self.front_mode = self.back_mode = "auto"
@@ -253,11 +256,15 @@ class Segmenter:
     def set_calibration(self, calib: Calibration) -> None:
         self.calib = calib
         self.builder = ViewBuilder(calib, self.p)
+        self.full_builder = None
 
-    def _reject(self, reason: str, detail: str = "") -> Output:
+    def _reject(self, reason: str, detail: str = "", broken: Output | None = None) -> Output:
+        """Count a frame without a view; ``broken`` carries a stance (and capture) it ended."""
         self.rejected[reason] += 1
         self.on_reject(reason, detail)
-        return Output(reject=reason)
+        out = broken or Output()
+        out.reject = reason
+        return out
 
     def process(self, fs: FrameSet) -> Output:
         self.frames += 1
@@ -270,41 +277,48 @@ class Segmenter:
         body = choose_body(fs.bodies, self.p.body_number, self.sticky_id)
         if body is None:
             self.prev_joints = None
-            self._break_stance()
-            return self._reject("no_body", f"seq {fs.seq}: {len(fs.bodies or [])} bodies")
+            return self._reject("no_body", f"seq {fs.seq}: {len(fs.bodies or [])} bodies", self._break_stance())
         if not _finite_joints(body):
-            self._break_stance()
-            return self._reject("nan_joints", f"seq {fs.seq}")
+            return self._reject("nan_joints", f"seq {fs.seq}", self._break_stance())
         if self.sticky_id is not None and int(body["tracking_id"]) != self.sticky_id:
             self.prev_joints = None
             self.selector.reset()
         self.sticky_id = int(body["tracking_id"])
+        # JPEG colour decoded at reduced size: keep what a full-size rebuild of this view needs
+        source = None
+        if fs.color_jpeg is not None and fs.color_bgr is None and self.p.color_reduce > 1:
+            source = (FrameSet(seq=fs.seq, stamp_ns=fs.stamp_ns, depth_mm=fs.depth_mm, body_index=fs.body_index,
+                               color_jpeg=fs.color_jpeg, frame_id=fs.frame_id), body)
         try:
             b = self.builder.build(fs, body, self.prev_joints)
         except Reject as e:
-            self._break_stance()
-            return self._reject(e.reason, f"seq {fs.seq}: {e.detail}")
+            return self._reject(e.reason, f"seq {fs.seq}: {e.detail}", self._break_stance())
         self.prev_joints = np.asarray(body["position_m"], np.float64)
         self.build_ms.append(b.timings_ms["total"])
         del self.build_ms[:-300]
         self.views += 1
         self.last_view = b.view
+        self.last_source = source
         out = Output(scan_view={"view": b.view, "scan_pose": bool(b.scan_pose)}, built=b)
         st = self.selector.update(fs.stamp_ns / 1e9, self.prev_joints, b.scan_pose,
                                   b.cues.score if b.cues else 0.0,
                                   Candidate(t_s=fs.stamp_ns / 1e9, seq=fs.seq, valid_px=b.view["valid_px"],
                                             sharpness=b.view["sharpness"], holes=b.view["holes"],
-                                            motion_m=b.view["motion_m"], view=b.view))
+                                            motion_m=b.view["motion_m"], view=b.view, source=source))
         if st is not None:
             out.stance = st
             out.capture = self._on_stance(st)
         return out
 
-    def _break_stance(self) -> None:
+    def _break_stance(self) -> Output:
+        """The person left the pose or view (a frame without a usable body): end the open stance.
+        Returns an Output holding that stance and the capture it completed, if any."""
         st = self.selector.update(0.0, np.zeros((25, 3)), False, 0.0, None) if self.selector.open else None
         self.selector.window.clear()
+        out = Output(stance=st)
         if st is not None:
-            self._on_stance(st)
+            out.capture = self._on_stance(st)
+        return out
 
     def finish(self) -> Output:
         """End of input: close an open stance (may complete a capture)."""
@@ -321,24 +335,42 @@ class Segmenter:
         if st.facing == "towards":
             if self.front_mode == "auto":
                 self.front_stance = st
-                self.front = _as_front(st.best.view)
+                self.front = _as_front(self._full(st.best.view, st.best.source))
         elif st.facing == "away":
             if self.back_mode == "auto":
                 self.back_stance = st
-                self.back = _as_back(st.best.view)
+                self.back = _as_back(self._full(st.best.view, st.best.source))
         else:
             self.unknown = (self.unknown + [st])[-2:]
         if (self.front is None) != (self.back is None) and self.unknown:
             f, bk = pair_stances(self.front_stance if self.front is not None else None,
                                  self.back_stance if self.back is not None else None, self.unknown)
             if self.front is None and f is not None:
-                self.front_stance, self.front = f, _as_front(f.best.view)
+                self.front_stance, self.front = f, _as_front(self._full(f.best.view, f.best.source))
             if self.back is None and bk is not None:
-                self.back_stance, self.back = bk, _as_back(bk.best.view)
+                self.back_stance, self.back = bk, _as_back(self._full(bk.best.view, bk.best.source))
         if self.front is not None and self.back is not None:
             self.captured = True
             return self._capture()
         return None
+
+    def _full(self, view: dict, source) -> dict:
+        """``view`` with its mesh rebuilt from full-size colour when the live view was made from a
+        reduced JPEG decode (``source`` = (FrameSet, body)); else ``view`` itself. The skeleton,
+        facing and motion stay those of the live view."""
+        if source is None or self.calib is None:
+            return view
+        if self.full_builder is None:
+            self.full_builder = ViewBuilder(self.calib, dataclasses.replace(self.p, color_reduce=1, face_cascade=""))
+        fs, body = source
+        try:
+            b = self.full_builder.build(dataclasses.replace(fs), body)
+        except Reject:
+            return view
+        out = dict(view)
+        for k in ("mesh", "sharpness", "occluded_px", "texture_box_px", "valid_px", "holes"):
+            out[k] = b.view[k]
+        return out
 
     def _capture(self) -> dict:
         self.capture_id += 1
@@ -352,10 +384,11 @@ class Segmenter:
         if cmd in ("front", "back"):
             if self.last_view is None:
                 return {"ok": False, "error": "no view yet (is the sensor running and a body in view?)"}, None
+            v = self._full(self.last_view, self.last_source)
             if cmd == "front":
-                self.front, self.front_mode = _as_front(self.last_view), "manual"
+                self.front, self.front_mode = _as_front(v), "manual"
             else:
-                self.back, self.back_mode = _as_back(self.last_view), "manual"
+                self.back, self.back_mode = _as_back(v), "manual"
             if self.front is not None and self.back is not None:
                 self.captured = True
                 cap = self._capture()

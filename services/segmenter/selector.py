@@ -106,6 +106,7 @@ class Candidate:
     holes: int
     motion_m: float
     view: dict  # the view field map (view.json)
+    source: object = None  # what to rebuild the view from at full colour resolution (pipeline.py), or None
 
 
 @dataclass
@@ -227,7 +228,7 @@ class Selector:
         st = Stance(facing=classify(mean, self.p.facing_threshold), score=mean, t0_s=o.t0, t1_s=o.t_last,
                     frames=o.frames, best=best, candidates=len(o.cands))
         o.cands = []
-        self.stances.append(st)
+        self.stances = [*self.stances[-7:], st]  # a short history (they hold views)
         return st
 
     def flush(self) -> Stance | None:

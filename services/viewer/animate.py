@@ -56,7 +56,12 @@ class Skinner:
         Wt = np.zeros((N_JOINTS, n), np.float32)
         np.add.at(Wt, (ji.ravel(), np.repeat(np.arange(n), ji.shape[1])), jw.ravel())
         self.Wt = Wt
-        nr = model.normals if model.normals is not None else vertex_normals(v, np.asarray(model.faces))
+        if model.normals is not None:
+            nr = model.normals
+        else:  # outward even if the mesh is wound clockwise (negative signed volume)
+            nr = vertex_normals(v, np.asarray(model.faces))
+            if _signed_volume(v, np.asarray(model.faces)) < 0:
+                nr = -nr
         self.p = np.ascontiguousarray(v.T, np.float32)  # (3, N)
         self.q = np.ascontiguousarray(np.asarray(nr, np.float64).T, np.float32)  # (3, N)
         self.bind_joints = np.asarray(model.joints_m, np.float64)
@@ -134,6 +139,14 @@ def single_thread_blas() -> bool:
                 fn(ctypes.c_int(1))
                 return True
     return False
+
+
+def _signed_volume(v, f) -> float:
+    if len(f) == 0:
+        return 0.0
+    o = v.mean(0)
+    a, b, c = v[f[:, 0]] - o, v[f[:, 1]] - o, v[f[:, 2]] - o
+    return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
 
 
 def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:

@@ -65,12 +65,12 @@ class Viewer:
         self.body_id = None
         self._body_seen: dict = {}
         self._last_seq: dict = {}
+        self.bus_drops = lambda: 0  # invalid messages the bus dropped before they reached us (main sets it)
         self._hud_t = -1e9
         self._hud_lines = None
         self.room = default_room()
         self.nav = Navigator(self.room, target=(0.0, 0.0, 2.1))
         self._posed_frame = None  # the frame the shown vertices were skinned from
-        self._posed_scan = None
         self._shown: dict[int, object] = {}  # scan_id -> PersonActor
         self.raw_view = None
         self.last_skin_ms = 0.0
@@ -107,9 +107,11 @@ class Viewer:
 
     def set_model(self, model: BodyModel, now: float, nbytes: int = 0) -> bool:
         _check_model(model)
-        if not self.state.on_model(model, now):
-            return False
-        self.skinners[model.scan_id] = Skinner(model, self.method)
+        if self.state.model is not None and int(model.scan_id) == self.state.scan_id:
+            return False  # latched re-send of the scan we show
+        skinner = Skinner(model, self.method)  # raises on a model it cannot animate: counted, old kept
+        self.state.on_model(model, now)
+        self.skinners[model.scan_id] = skinner
         for sid in [s for s in self.skinners if s not in (model.scan_id, getattr(self.state.old_model, "scan_id", None))]:
             del self.skinners[sid]
         self.hud.on_scan(model.scan_id, len(model.vertices_m), len(model.faces), nbytes)
@@ -246,8 +248,9 @@ class Viewer:
         if t - self._hud_t >= 0.25 or self._hud_lines is None:  # text re-rasterizes: 4 Hz is plenty
             self._hud_t = t
             lines = self.hud.lines(t)
-            if st.bad_total:
-                lines.append(f"bad messages {st.bad_total}")
+            bad = st.bad_total + int(self.bus_drops())
+            if bad:
+                lines.append(f"bad messages {bad}")
             self._hud_lines = lines
         r.hud_visible = self.hud_visible
         r.set_texts(st.message(now), self._hud_lines)

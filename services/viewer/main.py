@@ -97,6 +97,7 @@ def run(args) -> int:
             rt.bus.subscribe(t)
     if cfg.compare:
         rt.bus.subscribe("scan.view", latest_only=True)
+    viewer.bus_drops = rt.bus.drops.total
     rt.log.info("viewer: input %s (%s), skinning %s, %s", cfg.viewer_input, ", ".join(topics), cfg.skinning,
                 "headless" if headless else "window")
     try:

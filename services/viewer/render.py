@@ -1,9 +1,10 @@
 """pyvista/VTK scene: the room, the animated person (textured, smooth-shaded), texts; on a desktop
 window or offscreen (EGL / llvmpipe, no display needed).
 
-Speed (llvmpipe is a CPU rasteriser): no multisampling, no shadows, four lights, the person's
-points and normals are written straight into the VTK arrays (no new meshes per frame), texts
-are corner annotations.
+Speed (llvmpipe is a CPU rasteriser): no multisampling (pyvista's default MSAA x8 costs ~10x),
+no shadows, one light, an unlit room with baked soft light, back faces of the closed body
+culled, the person's points and normals written straight into the VTK arrays (no new meshes
+per frame), texts re-set only when they change.
 """
 from __future__ import annotations
 
@@ -54,19 +55,32 @@ def polydata(vertices, faces, uv=None, normals=None):
     return mesh
 
 
+def signed_volume(vertices, faces) -> float:
+    """Signed volume (m^3) of a triangle mesh: > 0 when wound counter-clockwise seen from outside."""
+    from .animate import _signed_volume
+    return _signed_volume(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
+
+
 class PersonActor:
     """One body model in the scene; ``update`` writes posed vertices / normals in place."""
 
     def __init__(self, plotter, model, vertices, normals, subplot=None):
         from vtkmodules.util.numpy_support import vtk_to_numpy
         self.model = model
-        self.mesh = polydata(vertices, model.faces, model.uv, normals)
+        faces = np.asarray(model.faces)
+        # the schema says counter-clockwise seen from outside; a mesh wound the other way
+        # (negative signed volume) is drawn with its faces reversed rather than inside out
+        if signed_volume(vertices, faces) < 0:
+            faces = faces[:, ::-1]
+        self.mesh = polydata(vertices, faces, model.uv, normals)
         tex = texture_from_jpeg(model.texture_jpeg)
         kw = dict(texture=tex) if tex is not None and self.mesh.active_texture_coordinates is not None else dict(
             color=SKIN_GREY)
         self.actor = plotter.add_mesh(self.mesh, smooth_shading=False, ambient=0.28, diffuse=0.75, specular=0.06,
                                       specular_power=12, reset_camera=False, copy_mesh=False, **kw)
         self.actor.prop.interpolation = "gouraud"
+        # the body model is closed: skip the faces turned away (about half the triangles) early
+        self.actor.GetProperty().BackfaceCullingOn()
         self.points = vtk_to_numpy(self.mesh.GetPoints().GetData())
         self.normals = vtk_to_numpy(self.mesh.GetPointData().GetNormals())
         self.plotter = plotter
@@ -230,14 +244,14 @@ class Renderer:
             self._lights(room)
 
     def _lights(self, room: Room) -> None:
-        """A key light from above the default eye and a dim headlight fill (they light the person)."""
+        """One soft key light riding with the camera, above and to the right of the eye (every
+        light costs a pass over the person's pixels on llvmpipe); the person's ambient term is
+        the fill. The room itself is unlit (baked)."""
         pv = _pv()
-        x0, x1, y0, y1, z0, z1 = room.bounds
-        key = pv.Light(position=(room.center_x + 0.8, y1, z0 + 0.5), focal_point=(room.center_x, y0 + 1.0, room.center_z),
-                       light_type="scene light", intensity=0.75)
+        key = pv.Light(position=(0.5, 0.9, 1.0), focal_point=(0.0, 0.0, 0.0), light_type="camera light",
+                       intensity=1.0)
         key.positional = False
         self.plotter.renderer.add_light(key)
-        self.plotter.renderer.add_light(pv.Light(light_type="headlight", intensity=0.35))
 
     def set_person(self, model, vertices, normals, key=None) -> dict:
         """Add a model (shown in the model view); returns {view: PersonActor}."""

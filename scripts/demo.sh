@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Set up, then run the whole pipeline end to end on this machine:
+#   synthetic Kinect session (rendered once, cached) -> replay at 30 fps -> segmenter -> rigger
+#   -> streamer -> viewer (headless) -> out/demo.mp4, with a bandwidth tap on the way.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+. .venv/bin/activate
+export PYTHONUNBUFFERED=1
+OUT=${BODYCAST_DEMO_OUT:-out}
+mkdir -p "$OUT/logs"
+rec="$OUT/demo.mcap"
+
+echo "== 1/4 the scripted capture session (synthetic Kinect v2 streams; cached once rendered)"
+bodycast sensor --source synthetic --session default --color-jpeg --record "$rec"
+bodycast info "$rec"
+
+echo "== 2/4 starting segmenter, rigger, streamer, viewer, tap (logs in $OUT/logs)"
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; }
+trap cleanup EXIT
+for svc in segmenter rigger streamer; do
+  bodycast "$svc" >"$OUT/logs/$svc.log" 2>&1 & pids+=($!)
+done
+bodycast tap --prometheus "${BODYCAST_DEMO_METRICS_PORT:-9109}" >"$OUT/logs/tap.log" 2>&1 & pids+=($!)
+bodycast viewer --output "$OUT/demo.mp4" --duration "${BODYCAST_DEMO_SECONDS:-15}" --wait-s 60 \
+  >"$OUT/logs/viewer.log" 2>&1 & viewer=$!
+sleep 3  # let every service bind and connect before the replay starts
+
+echo "== 3/4 replaying the session at 30 fps into the pipeline"
+bodycast replay "$rec" --settle 1 >"$OUT/logs/replay.log" 2>&1 &
+replay=$!; pids+=($replay)
+bodycast topic bw net.skeleton --duration 8 --window 8 2>/dev/null | tail -1 | sed 's/^/net.skeleton bandwidth: /' || true
+wait "$viewer" || { echo "viewer failed, see $OUT/logs/viewer.log"; tail -20 "$OUT/logs/viewer.log"; exit 1; }
+
+echo "== 4/4 results"
+curl -s "localhost:${BODYCAST_DEMO_METRICS_PORT:-9109}/metrics" 2>/dev/null \
+  | grep -E '^bodycast_topic_bytes_total\{topic="net\.|^bodycast_topic_messages_total\{topic="net\.' || true
+echo "video: $OUT/demo.mp4"
