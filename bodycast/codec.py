@@ -137,3 +137,16 @@ def decode(parts: list, topic: str = "", validate: bool = True) -> Message:
         schemas.validate(s.name, raw)
     return Message(topic=topic, header=header, fields=raw, parts=list(parts),
                    nbytes=sum(b.nbytes for b in bufs) + memoryview(parts[0]).nbytes)
+
+
+def restamp(body, shift_ns: int, pub_mono_ns: int | None = None) -> bytes:
+    """The body frame with ``stamp_ns`` moved by ``shift_ns`` and ``pub_mono_ns`` replaced; every
+    other byte of meaning kept (arrays stay ext values, buffers are untouched). Used by replay
+    ``--restamp`` so a replayed recording looks live to latency and liveness figures."""
+    keep = msgpack.unpackb(body, raw=False, ext_hook=msgpack.ExtType, strict_map_key=True)
+    names = schemas.header_fields()
+    h = list(keep["header"])
+    h[names.index("stamp_ns")] = int(h[names.index("stamp_ns")]) + int(shift_ns)
+    h[names.index("pub_mono_ns")] = int(time.monotonic_ns() if pub_mono_ns is None else pub_mono_ns)
+    keep["header"] = h
+    return msgpack.packb(keep, use_bin_type=True)

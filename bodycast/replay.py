@@ -14,6 +14,10 @@ before a message is due, then the last stretch is spun.
   least N subscribers (deterministic start for scripts and tests; ``bodycast health replay``
   shows the counts).
 * ``--loop`` repeats the recording (timing restarts each pass; header stamps are unchanged).
+* ``--restamp`` shifts every header ``stamp_ns`` (and sets ``pub_mono_ns``) so the replay looks
+  live: stamps move by (wall clock when the pass starts - recorded time of its first message),
+  keeping their spacing and the shared stamp of one capture instant. Without it the payloads
+  are byte-identical to the recording (and latency figures downstream show the recording's age).
 * ``--paused`` starts paused. SIGUSR1 toggles pause/resume (``kill -USR1 PID``); on a terminal,
   Enter resumes too. While paused, latched topics keep being served.
 * ``--rate 0`` sends as fast as possible (high-water marks may then drop large frames).
@@ -32,7 +36,7 @@ import time
 
 import zmq
 
-from . import config, mcapio, registry
+from . import codec, config, mcapio, registry
 from .service import Runtime
 
 DESCRIPTION = __doc__
@@ -51,6 +55,7 @@ def add_arguments(p):
     p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
                    help="then wait until every topic has N subscribers")
     p.add_argument("--realtime", action="store_true", help="SCHED_FIFO scheduling for precise timing on a busy machine")
+    p.add_argument("--restamp", action="store_true", help="shift header stamps to the wall clock (payloads change)")
     p.add_argument("--hold", type=float, default=0.0, metavar="S", help="keep serving latched topics S seconds after the end")
     config.add_flags(p, config.COMMON)
 
@@ -120,16 +125,21 @@ def go_realtime(priority: int = 10) -> bool:
         return False
 
 
-def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict) -> mcapio.ReadResult:
+def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict,
+              restamp: bool = False) -> mcapio.ReadResult:
     """One pass over the file. ``stats`` accumulates {"sent": n, "bytes": n}."""
     res = mcapio.ReadResult()
     held: dict[str, mcapio.Record] = {}
     t_first = None
     base = None
+    shift = 0
     next_progress = time.monotonic() + PROGRESS_S
 
     def send(rec):
-        stats["bytes"] += pubs[rec.topic].send_parts(rec.parts)
+        parts = rec.parts
+        if restamp:
+            parts = [codec.restamp(parts[0], shift), *parts[1:]]
+        stats["bytes"] += pubs[rec.topic].send_parts(parts)
         stats["sent"] += 1
 
     for rec in mcapio.read(path, list(pubs), res):
@@ -143,6 +153,7 @@ def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict) 
             continue
         if base is None:
             clock.hold_while_paused()
+            shift = time.time_ns() - rec.log_time_ns
             for r in held.values():
                 send(r)
             held.clear()
@@ -202,7 +213,7 @@ def run(args) -> int:
             rt.bus.poll(20)
         while rt.running:
             timed = stats["timed"]
-            res = play_once(args.file, pubs, clock, args.start, stats)
+            res = play_once(args.file, pubs, clock, args.start, stats, args.restamp)
             stats["passes"] += 1
             if res.truncated and stats["passes"] == 1:
                 print(f"replay: {args.file} is truncated ({res.error}); replayed what was readable",

@@ -28,7 +28,7 @@ bodycast viewer --output "$OUT/demo.mp4" --duration "${BODYCAST_DEMO_SECONDS:-15
 sleep 3  # let every service bind and connect before the replay starts
 
 echo "== 3/4 replaying the session at 30 fps into the pipeline"
-bodycast replay "$rec" --settle 1 >"$OUT/logs/replay.log" 2>&1 &
+bodycast replay "$rec" --settle 1 --restamp >"$OUT/logs/replay.log" 2>&1 &
 replay=$!; pids+=($replay)
 bodycast topic bw net.skeleton --duration 8 --window 8 2>/dev/null | tail -1 | sed 's/^/net.skeleton bandwidth: /' || true
 wait "$viewer" || { echo "viewer failed, see $OUT/logs/viewer.log"; tail -20 "$OUT/logs/viewer.log"; exit 1; }

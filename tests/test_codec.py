@@ -148,3 +148,18 @@ def test_decode_rejects_bad_array_references():
     with pytest.raises(Invalid) as e:
         codec.decode(_raw(["depth_image", 1, 0, 0, 0, ""], {"width_px": 1, "height_px": 1, "depth_mm": ext}))
     assert e.value.reason == "bad_array"
+
+
+def test_restamp_moves_only_the_stamp_and_keeps_arrays():
+    import numpy as np
+    from bodycast import codec
+    depth = np.arange(424 * 512, dtype=np.uint16).reshape(424, 512)
+    h = codec.make_header("depth_image", 7, 1_000, "kinect_depth")
+    parts = codec.encode(h, {"width_px": 512, "height_px": 424, "depth_mm": depth})
+    body = codec.restamp(parts[0], 5_000, pub_mono_ns=42)
+    m = codec.decode([body, *parts[1:]])
+    assert m.header["stamp_ns"] == 6_000 and m.header["pub_mono_ns"] == 42
+    assert m.header["seq"] == 7 and m.header["frame_id"] == "kinect_depth"
+    assert np.array_equal(m["depth_mm"], depth)
+    again = codec.restamp(codec.restamp(parts[0], 5_000, 42), -5_000, h["pub_mono_ns"])
+    assert again == bytes(parts[0])  # byte-exact round trip
