@@ -1,15 +1,20 @@
-# bodycast on two hosts. Build once per host:   bash docker/base-image.sh && docker build -t bodycast:latest .
-#   sender host:    docker-compose --profile sender up
-#   receiver host:  BODYCAST_SENDER_HOST=<sender address> docker-compose --profile receiver up
-#   one host (demo): docker-compose --profile sender --profile receiver up
-# Every service: config from BODYCAST_* env, `bodycast health NAME` as healthcheck, state only in
-# ./out (recordings, videos) mounted at /data.
+# bodycast in containers, one image (Dockerfile; base from docker/base-image.sh, no registry needed):
+#   build once per host:   bash docker/base-image.sh && nice -n 19 docker build -t bodycast:latest .
+#   one host (demo):       docker-compose --profile sender --profile receiver up
+#   sender host:           docker-compose -p bodycast-sender --profile sender up
+#   receiver host:         BODYCAST_SENDER_HOST=<sender address> docker-compose -p bodycast-receiver --profile receiver up
+#   both, end to end, as two hosts on one machine: bash scripts/compose-two-hosts.sh
+# Every service: config from BODYCAST_* env, `bodycast health NAME` as healthcheck, root filesystem
+# read-only: state only in ./out mounted at /data (sensor frame cache and numba JIT cache in
+# /data/cache, the received video in /data/received.mp4).
 version: "3.8"
 
 x-service: &service
   image: bodycast:latest
   build: .
   volumes: ["./out:/data"]
+  read_only: true
+  tmpfs: ["/tmp"]
   stop_grace_period: 10s
   restart: unless-stopped
 
@@ -20,7 +25,13 @@ x-env: &env
   BODYCAST_HOST_RIGGER: rigger
   BODYCAST_HOST_STREAMER: ${BODYCAST_SENDER_HOST:-streamer}
   BODYCAST_LOG_LEVEL: ${BODYCAST_LOG_LEVEL:-info}
+  BODYCAST_CACHE_DIR: /data/cache/sensor
+  NUMBA_CACHE_DIR: /data/cache/numba
+  XDG_CACHE_HOME: /data/cache/xdg    # Mesa shader cache, matplotlib font cache (pyvista imports it)
+  XDG_CONFIG_HOME: /tmp/config       # matplotlib config dir, per container (tmpfs)
 
+# health endpoints bind to loopback inside each container: the check asks 127.0.0.1, not the
+# service name the other services use (BODYCAST_HOST_<NAME>)
 services:
   sensor:
     <<: *service
@@ -29,23 +40,28 @@ services:
       <<: *env
       BODYCAST_SOURCE: ${BODYCAST_SOURCE:-synthetic}
       BODYCAST_INPUT: ${BODYCAST_INPUT:-}
-      BODYCAST_LOOP: "true"
+      BODYCAST_SESSION: ${BODYCAST_SESSION:-default}
+      BODYCAST_COLOR_JPEG: "true"   # 1080p colour as JPEG on the compose network (raw bgr8 is 186 MB/s)
+      BODYCAST_LOOP: "true"         # synthetic: first pass renders (and caches), later passes replay at exact 30 Hz
     command: ["sensor"]
-    healthcheck: {test: ["CMD", "bodycast", "health", "sensor"], interval: 10s, timeout: 5s, retries: 3}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SENSOR=127.0.0.1", "bodycast", "health", "sensor"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
 
   segmenter:
     <<: *service
     profiles: ["sender"]
     environment: *env
     command: ["segmenter"]
-    healthcheck: {test: ["CMD", "bodycast", "health", "segmenter"], interval: 10s, timeout: 5s, retries: 3}
+    # best effort (it drops a backlog, scans need 2 frames): on a shared small machine the viewer's
+    # software rendering gets the CPU first (2 cores: ~12 instead of ~2.5 distinct renders per second)
+    cpu_shares: 256
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SEGMENTER=127.0.0.1", "bodycast", "health", "segmenter"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
 
   rigger:
     <<: *service
     profiles: ["sender"]
     environment: *env
     command: ["rigger"]
-    healthcheck: {test: ["CMD", "bodycast", "health", "rigger"], interval: 10s, timeout: 5s, retries: 3}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_RIGGER=127.0.0.1", "bodycast", "health", "rigger"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
 
   streamer:
     <<: *service
@@ -57,7 +73,7 @@ services:
     command: ["streamer"]
     # net.scan, net.skeleton and its second TCP path: what the receiver host reaches
     ports: ["5631:5631", "5632:5632", "5682:5682"]
-    healthcheck: {test: ["CMD", "bodycast", "health", "streamer"], interval: 10s, timeout: 5s, retries: 3}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_STREAMER=127.0.0.1", "bodycast", "health", "streamer"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
 
   viewer:
     <<: *service
@@ -66,6 +82,12 @@ services:
       <<: *env
       BODYCAST_CURVE_SECRET: ${BODYCAST_VIEWER_SECRET:-}     # e.g. /data/keys/viewer.key_secret
       BODYCAST_CURVE_SERVER: ${BODYCAST_CURVE_SERVER:-}      # e.g. /data/keys/streamer.key
+      BODYCAST_WAIT_S: ${BODYCAST_VIEWER_WAIT_S:-300}         # the sender needs a front and a back view, then builds the model
+      BODYCAST_GAMEPAD: "off"
     command: ["viewer", "--output", "/data/received.mp4", "--duration", "${BODYCAST_VIEWER_SECONDS:-30}"]
     restart: "no"
-    healthcheck: {test: ["CMD", "bodycast", "health", "viewer"], interval: 10s, timeout: 5s, retries: 3}
+    cpu_shares: 2048
+    # the docker host itself, for a sender whose ports are published on this machine
+    # (scripts/compose-two-hosts.sh: BODYCAST_SENDER_HOST=host.docker.internal)
+    extra_hosts: ["host.docker.internal:host-gateway"]
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VIEWER=127.0.0.1", "bodycast", "health", "viewer"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}

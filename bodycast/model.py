@@ -28,6 +28,7 @@ class BodyModel:
     build_s: float | None = None
     icp_rmse_m: float | None = None
     boundary_length_m: float | None = None
+    silhouette_rmse_m: float | None = None  # alignment residual: RMS outline mismatch of the two views, metres
 
     def to_msg(self) -> dict:
         mesh = {"vertices_m": np.asarray(self.vertices_m, np.float32), "faces": np.asarray(self.faces, np.int32),
@@ -41,7 +42,7 @@ class BodyModel:
              "skin_weights": np.asarray(self.skin_weights, np.float32)}
         if self.parts is not None:
             d["parts"] = np.asarray(self.parts, np.uint8)
-        for k in ("build_s", "icp_rmse_m", "boundary_length_m"):
+        for k in ("build_s", "icp_rmse_m", "boundary_length_m", "silhouette_rmse_m"):
             if getattr(self, k) is not None:
                 d[k] = float(getattr(self, k))
         return d
@@ -54,4 +55,4 @@ class BodyModel:
                    bind_rotation_xyzw=d["bind_rotation_xyzw"], skin_joints=d["skin_joints"],
                    skin_weights=d["skin_weights"], normals=m.get("normals"), parts=d.get("parts"),
                    build_s=d.get("build_s"), icp_rmse_m=d.get("icp_rmse_m"),
-                   boundary_length_m=d.get("boundary_length_m"))
+                   boundary_length_m=d.get("boundary_length_m"), silhouette_rmse_m=d.get("silhouette_rmse_m"))

@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import zlib
 from collections import Counter
+from math import atan2, cos, isfinite, pi, sin, sqrt
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,9 +88,13 @@ FLAG_KEY, FLAG_ORIENT, FLAG_GONE = 1, 2, 4
 RICE_QMAX = 20
 ROOT_BITS = 18
 K_MAX = 12
-_DEFAULT_ZZ = 4.0  # residual magnitude assumed right after a keyframe (k = 2)
-_NONROOT = np.arange(1, N_JOINTS)
-_PAR = PARENTS.astype(np.int64)
+_PARENT3 = [(3 * j + c, 3 * int(PARENTS[j]) + c if PARENTS[j] >= 0 else -1) for j in range(N_JOINTS) for c in range(3)]
+_TOPO3 = [(3 * j + c, p) for j in TOPO_ORDER for c, p in [(c, _PARENT3[3 * j + c][1]) for c in range(3)]]
+_STATE2 = [2] * N_JOINTS
+_QMAX_ONES = (1 << RICE_QMAX) - 1
+_DEFAULT_K = 2  # Rice parameter of every code right after a keyframe (residual magnitude ~4)
+_DEG2 = 2.0 * 180.0 / pi
+_RAD = pi / 180.0
 
 
 class CorruptFrame(ValueError):
@@ -179,60 +184,105 @@ def _unzz(m: int) -> int:
     return m >> 1 if not m & 1 else -((m + 1) >> 1)
 
 
-def _zz_arr(v: np.ndarray) -> np.ndarray:
-    v = v.astype(np.int64)
-    return np.where(v >= 0, 2 * v, -2 * v - 1)
+# The per-frame paths below are plain Python on lists of ints and floats: on small arrays
+# (25 joints) numpy's per-call overhead, and above all the cost of bringing its code back into
+# the caches when a process wakes for each frame, outweighs its speed (measured: a cold numpy
+# version took ~2x longer per frame than this one; `bodycast bench latency`).
+
+def _qlog1(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """One unit xyzw quaternion -> its rotation vector in degrees (:func:`qlog_deg`)."""
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    s = sqrt(x * x + y * y + z * z)
+    f = _DEG2 * atan2(s, w) / s if s > 1e-12 else _DEG2
+    return x * f, y * f, z * f
 
 
-def _rice_bits(m: int, k: int) -> str:
-    q = m >> k
-    if q < RICE_QMAX:
-        return "1" * q + "0" + (format(m & ((1 << k) - 1), f"0{k}b") if k else "")
-    g = m + 1  # escape: Elias gamma of m + 1
-    nb = g.bit_length()
-    return "1" * RICE_QMAX + "0" * (nb - 1) + format(g, "b")
+def _qexp1(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
+    """A rotation vector in degrees -> unit xyzw quaternion (:func:`qexp_deg`)."""
+    wx, wy, wz = rx * _RAD, ry * _RAD, rz * _RAD
+    h = sqrt(wx * wx + wy * wy + wz * wz) * 0.5  # half angle
+    s = sin(h) / (2.0 * h) if h > 5e-13 else 0.5
+    return wx * s, wy * s, wz * s, cos(h)
 
 
-_RICE_TABLE = [[None] * 256 for _ in range(K_MAX + 4)]  # [k][m] -> code string, filled lazily
+def _qmul1(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product of two xyzw tuples (:func:`qmul`)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
 
 
-def _rice_block(ms, ks) -> str:
-    """Rice codes of the zigzag values ``ms`` with parameters ``ks`` (array or one int), as a
-    '0'/'1' string."""
-    ml = np.asarray(ms, np.int64).ravel().tolist()
-    kl = np.broadcast_to(np.asarray(ks, np.int64), (len(ml),)).tolist()
-    out = []
-    tab = _RICE_TABLE
-    for m, k in zip(ml, kl):
-        if m < 256:
-            c = tab[k][m]
-            if c is None:
-                c = tab[k][m] = _rice_bits(m, k)
-            out.append(c)
-        else:
-            out.append(_rice_bits(m, k))
-    return "".join(out)
+def _rice_len(ms: list, k: int) -> int:
+    n = 0
+    for m in ms:
+        q = m >> k
+        n += q + 1 + k if q < RICE_QMAX else RICE_QMAX + 2 * (m + 1).bit_length() - 1
+    return n
 
 
-def _rice_len(m: np.ndarray, k) -> np.ndarray:
-    q = m >> k
-    g = np.floor(np.log2(m + 1.0)).astype(np.int64)
-    return np.where(q < RICE_QMAX, q + 1 + k, RICE_QMAX + 2 * g + 1)
-
-
-def _best_k(m: np.ndarray) -> int:
-    if m.size == 0:
+def _best_k(ms: list) -> int:
+    """The Rice parameter 0..15 with the shortest block (the first one on a tie): a local search
+    from the mean's log2 (the block length is convex in k)."""
+    if not ms:
         return 0
-    return int(min(range(16), key=lambda k: int(_rice_len(m, k).sum())))
+    k = min(15, max(0, (sum(ms) // len(ms)).bit_length() - 1))
+    best = _rice_len(ms, k)
+    while k > 0 and (n := _rice_len(ms, k - 1)) <= best:  # ties go to the smaller k
+        k, best = k - 1, n
+    while k < 15 and (n := _rice_len(ms, k + 1)) < best:
+        k, best = k + 1, n
+    return k
 
 
-def _context_k(prev_zz: np.ndarray) -> np.ndarray:
-    """(J, C) zigzag residuals of the previous frame -> (J,) Rice parameters."""
-    a = prev_zz.mean(axis=1) + 0.5
-    return np.clip(np.floor(np.log2(a)), 0, K_MAX).astype(np.int64)
+def _context_k(zz: list) -> list:
+    """Zigzag residuals of a frame, 3 per joint (positions x y z of each joint, then rotations
+    of each live joint) -> the Rice parameter of each code of the next frame: per joint and kind
+    ``clamp(floor(log2(mean + 0.5)), 0, K_MAX)`` (in integers), repeated 3 times."""
+    out = []
+    for i in range(0, len(zz), 3):
+        k = ((2 * (zz[i] + zz[i + 1] + zz[i + 2]) + 3) // 6).bit_length() - 1
+        k = 0 if k < 0 else K_MAX if k > K_MAX else k
+        out += (k, k, k)
+    return out
+
+
+class _BitWriter:
+    """MSB-first bit fields into one Python int."""
+    __slots__ = ("acc", "n")
+
+    def __init__(self):
+        self.acc = 0
+        self.n = 0
+
+    def put(self, v: int, w: int) -> None:
+        self.acc = (self.acc << w) | v
+        self.n += w
+
+    def rice(self, ms: list, ks: list) -> None:
+        """Rice codes of the zigzag values ``ms`` with parameters ``ks`` (see the module docstring)."""
+        acc, n = self.acc, self.n
+        for m, k in zip(ms, ks):
+            q = m >> k
+            if q < RICE_QMAX:
+                w = q + 1 + k
+                acc = (acc << w) | (((1 << q) - 1) << (k + 1)) | (m & ((1 << k) - 1))
+            else:  # escape: 20 ones, then the Elias gamma code of m + 1 ((nb - 1) zeros, its nb bits)
+                g = m + 1
+                w = 2 * g.bit_length() - 1
+                acc = (((acc << RICE_QMAX) | _QMAX_ONES) << w) | g
+                w += RICE_QMAX
+            n += w
+        self.acc, self.n = acc, n
+
+    def tobytes(self) -> bytes:
+        pad = -self.n % 8
+        return (self.acc << pad).to_bytes((self.n + pad) // 8, "big")
 
 
 class _BitReader:
+    """MSB-first bit fields from bytes (as a '0'/'1' string: str.find does the unary codes)."""
     __slots__ = ("bits", "pos")
 
     def __init__(self, data: bytes):
@@ -240,44 +290,41 @@ class _BitReader:
         self.pos = 0
 
     def read(self, n: int) -> int:
-        if n == 0:
-            return 0
         end = self.pos + n
         if end > len(self.bits):
             raise CorruptFrame("truncated", "bitstream ends early")
-        v = int(self.bits[self.pos:end], 2)
+        v = int(self.bits[self.pos:end], 2) if n else 0
         self.pos = end
         return v
 
-    def rice(self, k: int) -> int:
-        bits, pos = self.bits, self.pos
-        z = bits.find("0", pos, pos + RICE_QMAX)
-        if z < 0:  # escape (or the stream ran out)
-            if pos + RICE_QMAX > len(bits):
-                raise CorruptFrame("truncated", "bitstream ends inside a code")
-            pos += RICE_QMAX
-            one = bits.find("1", pos, pos + 40)
-            if one < 0:
-                raise CorruptFrame("bad_bitstream", "escape code without a value")
-            nb = one - pos + 1
-            self.pos = one
-            return self.read(nb) - 1
-        q = z - pos
-        self.pos = z + 1
-        return (q << k) | self.read(k)
+    def fields(self, count: int, w: int) -> list:
+        v = self.read(count * w)
+        mask = (1 << w) - 1
+        return [(v >> (w * (count - 1 - i))) & mask for i in range(count)]
 
-    def rice_many(self, ks) -> list[int]:
-        bits, pos, n = self.bits, self.pos, len(self.bits)
+    def rice(self, ks: list) -> list:
+        """Rice codes with parameters ``ks`` (see :meth:`_BitWriter.rice`) -> zigzag values."""
+        bits, pos, nb = self.bits, self.pos, len(self.bits)
+        find = bits.find
         out = []
-        for k in np.asarray(ks, np.int64).tolist():
-            z = bits.find("0", pos, pos + RICE_QMAX)
-            if z < 0 or z + 1 + k > n:
-                self.pos = pos
-                out.append(self.rice(k))  # escape or truncation: the careful path
-                pos = self.pos
-                continue
-            end = z + 1 + k
-            out.append(((z - pos) << k) | (int(bits[z + 1:end], 2) if k else 0))
+        for k in ks:
+            z = find("0", pos, pos + RICE_QMAX)
+            if z < 0:  # escape (or the stream ran out)
+                if pos + RICE_QMAX > nb:
+                    raise CorruptFrame("truncated", "bitstream ends inside a code")
+                pos += RICE_QMAX
+                one = find("1", pos, pos + 40)
+                if one < 0:
+                    raise CorruptFrame("bad_bitstream", "escape code without a value")
+                end = 2 * one - pos + 1
+                if end > nb:
+                    raise CorruptFrame("truncated", "bitstream ends early")
+                out.append(int(bits[one:end], 2) - 1)
+            else:
+                end = z + 1 + k
+                if end > nb:
+                    raise CorruptFrame("truncated", "bitstream ends early")
+                out.append(((z - pos) << k) | int(bits[z + 1:end], 2) if k else z - pos)
             pos = end
         self.pos = pos
         return out
@@ -292,13 +339,45 @@ class _EncState:
     since_key: int
     stamp_us: int
     dt_us: int
-    P: np.ndarray  # (25, 3) int64 quantized positions of the last frame
-    state: np.ndarray  # (25,) uint8
-    mask: np.ndarray | None  # (25,) bool, True = zero quaternion (not coded)
-    Rkey: np.ndarray | None  # (25, 4) float64 keyframe rotations
-    A: np.ndarray | None  # (25, 3) int64 last rotation integers (relative to Rkey)
-    pzz: np.ndarray  # (25, 3) previous position residual zigzags
-    rzz: np.ndarray | None  # (25, 3) previous rotation residual zigzags
+    R: list  # 75 ints: parent-relative lattice positions of the last frame, joint-major (root: absolute)
+    state: list  # 25 tracking states
+    mask: tuple | None  # 25 bools, True = zero quaternion (not coded)
+    live: list | None  # indices of the joints with a quaternion
+    Rinv: list | None  # per joint: inverse keyframe rotation (xyzw tuple), None where masked
+    A: list | None  # 75 ints: last rotation integers (relative to the keyframe rotation), 0 where masked
+    ks: list  # Rice parameters of the next delta frame's codes (from this frame's residuals)
+
+
+def _positions(body: dict, step: float) -> list:
+    """body position_m -> 75 parent-relative lattice ints (root absolute); raises ValueError."""
+    flat = np.asarray(body["position_m"], np.float64).reshape(N_JOINTS * 3).tolist()
+    for v in flat:
+        if not isfinite(v):
+            raise ValueError("non-finite joint positions")
+    P = [round(v / step) for v in flat]
+    R = [P[i] - P[p] if p >= 0 else P[i] for i, p in _PARENT3]
+    lim = 1 << (ROOT_BITS - 1)
+    if max(abs(R[0]), abs(R[1]), abs(R[2])) >= lim or max(map(abs, R)) >= 1 << 24:
+        raise ValueError("joint positions out of the codec's range")
+    return R
+
+
+def _orientations(body: dict) -> tuple[list, tuple]:
+    """body orientation_xyzw -> (25 unit xyzw tuples or None, mask: True = norm < 0.5, not coded)."""
+    flat = np.asarray(body["orientation_xyzw"], np.float64).reshape(N_JOINTS * 4).tolist()
+    q, mask = [], []
+    for i in range(0, 4 * N_JOINTS, 4):
+        x, y, z, w = flat[i:i + 4]
+        n = sqrt(x * x + y * y + z * z + w * w)
+        if not isfinite(n):
+            raise ValueError("non-finite joint orientations")
+        if n < 0.5:
+            q.append(None)
+            mask.append(True)
+        else:
+            q.append((x / n, y / n, z / n, w / n))
+            mask.append(False)
+    return q, tuple(mask)
 
 
 class Encoder:
@@ -333,33 +412,27 @@ class Encoder:
         bid = int(body.get("body_number", 0))
         if not 0 <= bid < MAX_BODIES:
             raise ValueError(f"body_number {bid} outside 0..{MAX_BODIES - 1}")
-        pos = np.asarray(body["position_m"], np.float64).reshape(N_JOINTS, 3)
-        if not np.isfinite(pos).all():
-            raise ValueError("non-finite joint positions")
+        R = _positions(body, self._pos_step)
         has_or = bool(body.get("has_orientation", False))
-        state = np.asarray(body.get("tracking_state", np.full(N_JOINTS, 2)), np.uint8).reshape(N_JOINTS)
+        ts = body.get("tracking_state")
+        state = _STATE2 if ts is None else np.asarray(ts, np.uint8).reshape(N_JOINTS).tolist()
+        if max(state) > 2:
+            raise ValueError("tracking_state outside 0..2")
         tid = int(body.get("tracking_id", 0))
         stamp_us = int(stamp_ns) // 1000
-        P = np.round(pos / self._pos_step).astype(np.int64)
-        lim = 1 << (ROOT_BITS - 1)
-        if np.abs(P[0]).max() >= lim or np.abs(P[_NONROOT] - P[_PAR[_NONROOT]]).max() >= 1 << 24:
-            raise ValueError("joint positions out of the codec's range")
         q = mask = None
         if has_or:
-            q = np.asarray(body["orientation_xyzw"], np.float64).reshape(N_JOINTS, 4)
-            n = np.linalg.norm(q, axis=1)
-            mask = n < 0.5
-            q = np.where(mask[:, None], np.array([0, 0, 0, 1.0]), q / np.where(mask, 1.0, n)[:, None])
+            q, mask = _orientations(body)
         st = self._bodies.get(bid)
         seq = (self._seq.get(bid, -1) + 1) & 0xFFFF
         self._seq[bid] = seq
         key = (st is None or bid in self._force or st.since_key + 1 >= self.keyframe_interval
                or st.tracking_id != tid or st.has_orientation != has_or
-               or (has_or and not np.array_equal(st.mask, mask)) or stamp_us < st.stamp_us)
+               or (has_or and st.mask != mask) or stamp_us < st.stamp_us)
         self._force.discard(bid)
         if key:
-            return self._keyframe(bid, seq, tid, stamp_us, P, state, has_or, q, mask)
-        return self._delta(st, bid, seq, stamp_us, P, state, q)
+            return self._keyframe(bid, seq, tid, stamp_us, R, state, has_or, q, mask)
+        return self._delta(st, bid, seq, stamp_us, R, state, q)
 
     def gone(self, body_id: int, stamp_ns: int) -> bytes:
         """A frame telling receivers that body ``body_id`` is no longer tracked."""
@@ -369,7 +442,7 @@ class Encoder:
         self._seq[bid] = seq
         out = bytearray([MAGIC, FLAG_GONE | (bid << 4), seq & 0xFF, seq >> 8])
         _uvarint(int(stamp_ns) // 1000, out)
-        return _finish(out, "")
+        return _finish(out)
 
     def encode_all(self, bodies: list[dict], stamp_ns: int) -> list[bytes]:
         """Payloads for one capture instant: each body, then a gone frame for every body that was
@@ -381,68 +454,80 @@ class Encoder:
         return out
 
     # internals ---------------------------------------------------
-    def _keyframe(self, bid, seq, tid, stamp_us, P, state, has_or, q, mask) -> bytes:
+    def _keyframe(self, bid, seq, tid, stamp_us, R, state, has_or, q, mask) -> bytes:
         out = bytearray([MAGIC, FLAG_KEY | (FLAG_ORIENT if has_or else 0) | (bid << 4), seq & 0xFF, seq >> 8])
         _uvarint(stamp_us, out)
         _uvarint(tid, out)
         _uvarint(self.pos_step_um, out)
-        bits = ["".join(format(int(s), "02b") for s in state)]
-        Rkey = A = rzz = None
+        bw = _BitWriter()
+        for s in state:
+            bw.put(s, 2)
+        live = Rinv = A = None
         if has_or:
             _uvarint(self.rot_step_mdeg, out)
-            bits.append("".join("1" if m else "0" for m in mask))
-        lim = 1 << ROOT_BITS
-        bits.append("".join(format(int(v) % lim, f"0{ROOT_BITS}b") for v in P[0]))
-        rel = _zz_arr(P[_NONROOT] - P[_PAR[_NONROOT]]).ravel()
+            for mk in mask:
+                bw.put(1 if mk else 0, 1)
+        rlim = (1 << ROOT_BITS) - 1
+        for c in range(3):
+            bw.put(R[c] & rlim, ROOT_BITS)  # two's complement
+        rel = [_zz(v) for v in R[3:]]
         k = _best_k(rel)
-        bits.append(format(k, "04b") + _rice_block(rel, k))
+        bw.put(k, 4)
+        bw.rice(rel, [k] * len(rel))
+        n_codes = 3 * N_JOINTS
         if has_or:
-            K = np.round(qlog_deg(q) / self._rot_step).astype(np.int64)
-            K[mask] = 0
-            Rkey = qexp_deg(K * self._rot_step)
-            kz = _zz_arr(K[~mask]).ravel()
+            live = [j for j in range(N_JOINTS) if not mask[j]]
+            rs = self._rot_step
+            Rinv = [None] * N_JOINTS
+            kz = []
+            for j in live:
+                K = [round(c / rs) for c in _qlog1(*q[j])]
+                rx, ry, rz, rw = _qexp1(K[0] * rs, K[1] * rs, K[2] * rs)
+                Rinv[j] = (-rx, -ry, -rz, rw)
+                kz += [_zz(v) for v in K]
             kk = _best_k(kz)
-            bits.append(format(kk, "04b") + _rice_block(kz, kk))
-            A = np.zeros((N_JOINTS, 3), np.int64)
-            rzz = np.full((N_JOINTS, 3), _DEFAULT_ZZ)
-        self._bodies[bid] = _EncState(tid, has_or, seq, 0, stamp_us, 0, P, state.copy(), mask, Rkey, A,
-                                      np.full((N_JOINTS, 3), _DEFAULT_ZZ), rzz)
-        return _finish(out, "".join(bits))
+            bw.put(kk, 4)
+            bw.rice(kz, [kk] * len(kz))
+            A = [0] * (3 * N_JOINTS)
+            n_codes += len(kz)
+        self._bodies[bid] = _EncState(tid, has_or, seq, 0, stamp_us, 0, R, list(state), mask, live, Rinv, A,
+                                      [_DEFAULT_K] * n_codes)
+        return _finish(out, bw)
 
-    def _delta(self, st: _EncState, bid, seq, stamp_us, P, state, q) -> bytes:
+    def _delta(self, st: _EncState, bid, seq, stamp_us, R, state, q) -> bytes:
         out = bytearray([MAGIC, (FLAG_ORIENT if st.has_orientation else 0) | (bid << 4), seq & 0xFF, seq >> 8])
         dt = stamp_us - st.stamp_us
         _uvarint(_zz(dt - st.dt_us), out)
-        bits = []
-        if np.array_equal(state, st.state):
-            bits.append("0")
+        bw = _BitWriter()
+        if state == st.state:
+            bw.put(0, 1)
         else:
-            bits.append("1" + "".join(format(int(s), "02b") for s in state))
-        dP = P - st.P
-        res = dP.copy()
-        res[_NONROOT] -= dP[_PAR[_NONROOT]]
-        pzz = _zz_arr(res)
-        ks = _context_k(st.pzz)
-        bits.append(_rice_block(pzz, np.repeat(ks, 3)))
+            bw.put(1, 1)
+            for s in state:
+                bw.put(s, 2)
+            st.state = list(state)
+        m = [_zz(a - b) for a, b in zip(R, st.R)]  # = dP_j - dP_parent(j); the root: dP_root
         if st.has_orientation:
-            rel = qmul(qconj(st.Rkey), q)
-            A = np.round(qlog_deg(rel) / self._rot_step).astype(np.int64)
-            A[st.mask] = 0
-            rzz = _zz_arr(A - st.A)
-            live = ~st.mask
-            kr = np.repeat(_context_k(st.rzz)[live], 3)
-            bits.append(_rice_block(rzz[live], kr))
-            st.A, st.rzz = A, rzz
+            rs = self._rot_step
+            A = [0] * (3 * N_JOINTS)
+            Aold = st.A
+            for j in st.live:
+                rx, ry, rz = _qlog1(*_qmul1(st.Rinv[j], q[j]))  # keyframe rotation^-1 * q
+                i = 3 * j
+                a0, a1, a2 = round(rx / rs), round(ry / rs), round(rz / rs)
+                A[i], A[i + 1], A[i + 2] = a0, a1, a2
+                m += (_zz(a0 - Aold[i]), _zz(a1 - Aold[i + 1]), _zz(a2 - Aold[i + 2]))
+            st.A = A
+        bw.rice(m, st.ks)
         st.seq, st.since_key, st.dt_us, st.stamp_us = seq, st.since_key + 1, dt, stamp_us
-        st.P, st.state, st.pzz = P, state.copy(), pzz
-        return _finish(out, "".join(bits))
+        st.R, st.ks = R, _context_k(m)
+        return _finish(out, bw)
 
 
-def _finish(out: bytearray, bits: str) -> bytes:
-    if bits:
-        pad = (-len(bits)) % 8
-        bits += "0" * pad
-        out += int(bits, 2).to_bytes(len(bits) // 8, "big")
+def _finish(out: bytearray, bw: _BitWriter | None = None) -> bytes:
+    """Header bytes + bitstream (zero-padded to a byte) + CRC."""
+    if bw is not None:
+        out += bw.tobytes()
     crc = zlib.crc32(out) & 0xFFFF
     out += bytes([crc & 0xFF, crc >> 8])
     return bytes(out)
@@ -458,13 +543,13 @@ class _DecState:
     dt_us: int
     pos_step: float
     rot_step: float
-    P: np.ndarray
-    state: np.ndarray
-    mask: np.ndarray | None
-    Rkey: np.ndarray | None
-    A: np.ndarray | None
-    pzz: np.ndarray
-    rzz: np.ndarray | None
+    R: list  # 75 ints: parent-relative lattice positions (root: absolute)
+    state: list
+    mask: tuple | None
+    live: list | None
+    Rkey: list | None  # per joint: keyframe rotation (xyzw tuple), None where masked
+    A: list | None  # 75 ints
+    ks: list  # Rice parameters of the next delta frame's codes
 
 
 def peek(payload: bytes) -> dict:
@@ -551,34 +636,35 @@ class Decoder:
         if step_um == 0 or (has_or and rot_mdeg == 0):
             raise CorruptFrame("bad_bitstream", "zero quantization step")
         r = _BitReader(b[pos:end])
-        state = np.array([r.read(2) for _ in range(N_JOINTS)], np.uint8)
-        if state.max() > 2:
+        state = r.fields(N_JOINTS, 2)
+        if max(state) > 2:
             raise CorruptFrame("bad_bitstream", "tracking state > 2")
-        mask = None
+        mask = live = None
         if has_or:
-            mask = np.array([r.read(1) for _ in range(N_JOINTS)], bool)
+            mask = tuple(bool(v) for v in r.fields(N_JOINTS, 1))
+            live = [j for j in range(N_JOINTS) if not mask[j]]
         lim = 1 << ROOT_BITS
-        root = [r.read(ROOT_BITS) for _ in range(3)]
-        root = [v - lim if v >= lim >> 1 else v for v in root]
+        R = [v - lim if v >= lim >> 1 else v for v in r.fields(3, ROOT_BITS)]
         k = r.read(4)
-        rel = np.array([_unzz(m) for m in r.rice_many([k] * (3 * (N_JOINTS - 1)))], np.int64).reshape(-1, 3)
-        P = np.zeros((N_JOINTS, 3), np.int64)
-        P[0] = root
-        P[_NONROOT] = rel
-        for j in TOPO_ORDER[1:]:
-            P[j] += P[_PAR[j]]
-        Rkey = A = rzz = None
-        rot_step = rot_mdeg * 1e-3
+        npos = 3 * (N_JOINTS - 1)
+        m = r.rice([k] * npos)
+        nlive = 0
         if has_or:
             kk = r.read(4)
-            nlive = int((~mask).sum())
-            K = np.zeros((N_JOINTS, 3), np.int64)
-            K[~mask] = np.array([_unzz(m) for m in r.rice_many([kk] * (3 * nlive))], np.int64).reshape(-1, 3)
-            Rkey = qexp_deg(K * rot_step)
-            A = np.zeros((N_JOINTS, 3), np.int64)
-            rzz = np.full((N_JOINTS, 3), _DEFAULT_ZZ)
-        st = _DecState(tid, has_or, seq, stamp_us, 0, step_um * 1e-6, rot_step, P, state, mask, Rkey, A,
-                       np.full((N_JOINTS, 3), _DEFAULT_ZZ), rzz)
+            nlive = len(live)
+            m += r.rice([kk] * (3 * nlive))
+        R += [_unzz(v) for v in m[:npos]]
+        Rkey = A = None
+        rot_step = rot_mdeg * 1e-3
+        if has_or:
+            Rkey = [None] * N_JOINTS
+            i = npos
+            for j in live:
+                Rkey[j] = _qexp1(_unzz(m[i]) * rot_step, _unzz(m[i + 1]) * rot_step, _unzz(m[i + 2]) * rot_step)
+                i += 3
+            A = [0] * (3 * N_JOINTS)
+        st = _DecState(tid, has_or, seq, stamp_us, 0, step_um * 1e-6, rot_step, R, state, mask, live, Rkey, A,
+                       [_DEFAULT_K] * (3 * (N_JOINTS + nlive)))
         self._bodies[bid] = st
         self.keyframes += 1
         return self._output(bid, st, True)
@@ -600,40 +686,48 @@ class Decoder:
         r = _BitReader(b[pos:end])
         state = st.state
         if r.read(1):
-            state = np.array([r.read(2) for _ in range(N_JOINTS)], np.uint8)
-            if state.max() > 2:
+            state = r.fields(N_JOINTS, 2)
+            if max(state) > 2:
                 raise CorruptFrame("bad_bitstream", "tracking state > 2")
-        ks = np.repeat(_context_k(st.pzz), 3)
-        pzz = np.array(r.rice_many(ks), np.int64).reshape(N_JOINTS, 3)
-        res = np.where(pzz & 1, -((pzz + 1) >> 1), pzz >> 1)
-        dP = res.copy()
-        for j in TOPO_ORDER[1:]:
-            dP[j] += dP[_PAR[j]]
-        A = rzz = None
+        m = r.rice(st.ks)
+        npos = 3 * N_JOINTS
+        R = [a + _unzz(v) for a, v in zip(st.R, m)]
+        A = None
         if has_or:
-            live = ~st.mask
-            kr = np.repeat(_context_k(st.rzz)[live], 3)
-            rzz = np.zeros((N_JOINTS, 3), np.int64)
-            rzz[live] = np.array(r.rice_many(kr), np.int64).reshape(-1, 3)
-            A = st.A + np.where(rzz & 1, -((rzz + 1) >> 1), rzz >> 1)
+            A = list(st.A)
+            i = npos
+            for j in st.live:
+                a = 3 * j
+                A[a] += _unzz(m[i])
+                A[a + 1] += _unzz(m[i + 1])
+                A[a + 2] += _unzz(m[i + 2])
+                i += 3
         # commit only after the whole frame parsed
-        st.P = st.P + dP
-        st.state, st.pzz, st.seq, st.dt_us, st.stamp_us = state, pzz, seq, dt, st.stamp_us + dt
+        st.R, st.ks = R, _context_k(m)
+        st.state, st.seq, st.dt_us, st.stamp_us = state, seq, dt, st.stamp_us + dt
         if has_or:
-            st.A, st.rzz = A, rzz
+            st.A = A
         return self._output(bid, st, False)
 
     @staticmethod
     def _output(bid, st: _DecState, key: bool) -> dict:
-        orient = np.zeros((N_JOINTS, 4), np.float32)
+        R, step = st.R, st.pos_step
+        P = [0] * (3 * N_JOINTS)
+        for i, p in _TOPO3:  # parent before child
+            P[i] = R[i] + P[p] if p >= 0 else R[i]
         if st.has_orientation:
-            q = qmul(st.Rkey, qexp_deg(st.A * st.rot_step))
-            q[st.mask] = 0.0
-            orient = q.astype(np.float32)
+            q = [0.0] * (4 * N_JOINTS)
+            A, rs = st.A, st.rot_step
+            for j in st.live:
+                a = 3 * j
+                q[4 * j:4 * j + 4] = _qmul1(st.Rkey[j], _qexp1(A[a] * rs, A[a + 1] * rs, A[a + 2] * rs))
+            orient = np.array(q, np.float32).reshape(N_JOINTS, 4)
+        else:
+            orient = np.zeros((N_JOINTS, 4), np.float32)
         return {"body_id": bid, "body_number": bid, "tracking_id": st.tracking_id, "stamp_ns": st.stamp_us * 1000,
                 "seq": st.seq, "keyframe": key, "gone": False, "has_orientation": st.has_orientation,
-                "position_m": (st.P * st.pos_step).astype(np.float32), "orientation_xyzw": orient,
-                "tracking_state": st.state.copy()}
+                "position_m": np.array([v * step for v in P], np.float32).reshape(N_JOINTS, 3),
+                "orientation_xyzw": orient, "tracking_state": np.array(st.state, np.uint8)}
 
 
 def max_errors(body: dict, decoded: dict) -> tuple[float, float]:

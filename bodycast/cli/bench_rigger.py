@@ -97,6 +97,7 @@ def run(args) -> int:
            "boundary_length_m": round(rep.boundary_length_m, 4), "joint_rmse_m": round(rep.joint_rmse_m, 5),
            "fit_rmse_m": round(rep.fit_rmse_m, 5),
            "icp_rmse_m": None if not np.isfinite(rep.icp_rmse_m) else round(rep.icp_rmse_m, 5),
+           "silhouette_rmse_m": None if not np.isfinite(rep.silhouette_rmse_m) else round(rep.silhouette_rmse_m, 5),
            "icp_pairs": rep.icp_pairs, "texture_bytes": len(model.texture_jpeg), "seen_fraction": round(rep.seen_fraction, 4),
            "scan_body_bytes": nbytes,
            **surface_error(model.vertices_m, model.faces, gv, gf)}

@@ -17,6 +17,7 @@ CURVE for the receiver: ``--curve-secret`` (its pair) and ``--curve-server`` (st
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -120,6 +121,7 @@ def _receiver(a) -> int:
         mdl = scancodec.decode(codec_name, payload, scan_id)
         return mdl, time.time_ns(), len(payload)
 
+    gc.freeze()  # start-up objects out of the collector's way (shorter GC pauses per frame)
     while time.monotonic() < end and (a.frames <= 0 or rep["decoded"] < a.frames):
         if job is not None and job.done():
             try:

@@ -1,8 +1,8 @@
 """The rigger's work, socket-free: a scan.capture field map in, a BodyModel out (or CaptureError).
 
 Steps (each a plain function in a sibling module): check the capture (both views, enough
-surface, the same person), align the back view on the front one (skeleton Kabsch + ICP,
-:mod:`align`), one closed surface (overlap removal + screened Poisson + trimming,
+surface, the same person), align the back view on the front one (skeleton Kabsch, outline
+refinement, ICP; :mod:`align`), one closed surface (overlap removal + screened Poisson + trimming,
 :mod:`surface`), skin weights (bone heat, :mod:`weights`, or the 21 rigid cages, :mod:`cages`),
 the texture atlas (:mod:`atlas`; vertices on chart borders are duplicated and copy their
 weights), bind pose (:mod:`bones`). The model lives in the front frame's camera space.
@@ -38,6 +38,8 @@ class Params:
     trim_m: float = 0.06
     overlap_radius_m: float = 0.012
     icp: bool = True
+    silhouette: bool = True
+    max_sil_rmse_m: float = 0.02
     max_joint_rmse_m: float = 0.08
     max_icp_rmse_m: float = 0.015
     max_bone_diff: float = 0.2
@@ -54,6 +56,9 @@ class Report:
     joint_rmse_m: float = float("nan")
     icp_rmse_m: float = float("nan")
     icp_pairs: int = 0
+    silhouette_rmse_m: float = float("nan")  # RMS outline residual of the final placement (align.outline_residual)
+    silhouette_points: int = 0
+    silhouette_shift_m: float = float("nan")  # how far the outline refinement moved the back view
     skeleton_swapped: bool = False
     bone_diff: float = float("nan")
     boundary_length_m: float = float("nan")
@@ -104,9 +109,11 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
     check_view("front", front, p.min_view_vertices)
     check_view("back", back, p.min_view_vertices)
     rep.bone_diff = align.check_same_person(front["body"], back["body"], p.max_bone_diff)
-    al = align.align_views(front, back, p.max_joint_rmse_m, p.max_icp_rmse_m, use_icp=p.icp)
+    al = align.align_views(front, back, p.max_joint_rmse_m, p.max_icp_rmse_m, use_icp=p.icp,
+                          use_silhouette=p.silhouette, max_sil_rmse_m=p.max_sil_rmse_m)
     rep.joint_rmse_m, rep.icp_rmse_m, rep.icp_pairs, rep.skeleton_swapped = (al.joint_rmse_m, al.icp_rmse_m,
                                                                              al.icp_pairs, al.swapped)
+    rep.silhouette_rmse_m, rep.silhouette_points, rep.silhouette_shift_m = al.sil_rmse_m, al.sil_points, al.sil_shift_m
     t = lap("align", t)
     T = al.T
     fm, bm = front["mesh"], back["mesh"]
@@ -148,6 +155,7 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
                       joints_m=joints_m, bind_rotation_xyzw=bind_q, skin_joints=sj[src], skin_weights=sw[src],
                       normals=Vn[src].astype(np.float32), parts=None if parts is None else parts[src],
                       build_s=build_s, icp_rmse_m=al.icp_rmse_m if np.isfinite(al.icp_rmse_m) else None,
-                      boundary_length_m=srf.boundary_length_m)
+                      boundary_length_m=srf.boundary_length_m,
+                      silhouette_rmse_m=al.sil_rmse_m if np.isfinite(al.sil_rmse_m) else None)
     rep.vertices, rep.faces = len(model.vertices_m), len(model.faces)
     return model, rep

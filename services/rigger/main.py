@@ -22,6 +22,8 @@ SETTINGS = [
     Setting("method", "skin", "skinning method: skin (bone-heat weights, 4 influences) or cages (the thesis's 21 rigid parts + linking meshes)"),
     Setting("poisson_depth", 8, "screened Poisson octree depth (8: ~9 mm cells, ~30k vertices; 7: coarser and faster)", int),
     Setting("trim_m", 0.06, "drop Poisson surface farther than this from any observed point (where also sparsely supported), metres", float),
+    Setting("silhouette", True, "refine the skeleton alignment by the views' outlines (each view's rim on the other camera's silhouette)", bool),
+    Setting("max_sil_rmse_m", 0.02, "reject the capture when the outline residual of the alignment exceeds this (RMS, metres)", float),
     Setting("icp", True, "refine the skeleton alignment by point-to-plane ICP on the surface both views see", bool),
     Setting("max_joint_rmse_m", 0.08, "reject the capture when the skeletons fit worse than this (RMS, metres)", float),
     Setting("max_icp_rmse_m", 0.015, "reject the capture when the ICP residual exceeds this (metres)", float),
@@ -40,6 +42,7 @@ def params_from(cfg) -> Params:
     if cfg.method not in ("skin", "cages"):
         raise SystemExit(f"bodycast rigger: --method must be skin or cages, not {cfg.method!r}")
     return Params(method=cfg.method, poisson_depth=cfg.poisson_depth, trim_m=cfg.trim_m, icp=cfg.icp,
+                  silhouette=cfg.silhouette, max_sil_rmse_m=cfg.max_sil_rmse_m,
                   max_joint_rmse_m=cfg.max_joint_rmse_m, max_icp_rmse_m=cfg.max_icp_rmse_m,
                   max_bone_diff=cfg.max_bone_diff, atlas_px=cfg.atlas_px, jpeg_quality=cfg.jpeg_quality,
                   heat_voxel_m=cfg.heat_voxel_m)

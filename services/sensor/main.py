@@ -13,6 +13,7 @@ on stderr); a file already made from the same settings is kept (``FILE.mcap.sett
 """
 from __future__ import annotations
 
+import gc
 import logging
 import os
 import sys
@@ -169,6 +170,11 @@ class Pacer:
         self.wall0 = time.time_ns()
         self.offset_s = 0.0
 
+    def stamp(self, rel_s: float) -> tuple[int, int]:
+        """(wall-clock stamp ns, monotonic ns) of the instant rel_s is due, without waiting: a
+        frame's messages are encoded before that instant and sent right at it."""
+        return self.wall0 + int((self.offset_s + rel_s) * 1e9), int((self.mono0 + self.offset_s + rel_s) * 1e9)
+
     def wait(self, rel_s: float) -> int:
         """Wait until rel_s is due; returns the wall-clock stamp (ns) of that instant."""
         due = self.mono0 + self.offset_s + rel_s
@@ -221,13 +227,30 @@ def publish_live(rt, source, cfg, state: dict, settle_s: float = 0.3) -> int:
     period = 1.0 / cfg.fps if source.name == "synthetic" and cfg.fps > 0 else 1 / 30
     pacer = Pacer(rt, state)
     seq = 0
+    gc.freeze()  # start-up objects out of the collector's way (shorter GC pauses between frames)
 
-    def send(topic, fields, stamp, fid):
-        try:
-            pub(topic).publish(fields, seq, stamp, fid)
-        except Exception as e:  # a bad frame from a source: count and log, keep going
-            rt.bus.drops.drop(topic, "invalid_frame", str(e)[:200])
-            logs.event(rt.log, logging.WARNING, "sensor: frame not published", topic=topic, error=str(e))
+    def encode(msgs, rel_s):
+        """[(topic, fields, frame_id)] -> (stamp_ns, [(topic, parts)]): the frame's messages
+        encoded and validated BEFORE the instant rel_s is due (stamp_ns = that instant), so that
+        they leave right at it. sensor.bodies goes first (small, latency-critical)."""
+        stamp, mono_ns = pacer.stamp(rel_s)
+        out = []
+        for topic, fields, fid in sorted(msgs, key=lambda m: m[0] != "sensor.bodies"):
+            p = pub(topic)
+            try:
+                out.append((topic, codec.encode(codec.make_header(p.topic.schema, seq, stamp, fid, mono_ns), fields)))
+            except Exception as e:  # a bad frame from a source: count and log, keep going
+                rt.bus.drops.drop(topic, "invalid_frame", str(e)[:200])
+                logs.event(rt.log, logging.WARNING, "sensor: frame not published", topic=topic, error=str(e))
+        return stamp, out
+
+    def send_at(msgs, rel_s):
+        """Encode the frame's messages, wait until rel_s is due, send them."""
+        stamp, out = encode(msgs, rel_s)
+        if pacer.wait(rel_s) != stamp:  # the source fell behind and the clock moved: re-stamp
+            stamp, out = encode(msgs, rel_s)
+        for topic, parts in out:
+            pub(topic).send_parts(parts)
 
     while rt.running:
         first, last_rel = None, 0.0
@@ -238,9 +261,7 @@ def publish_live(rt, source, cfg, state: dict, settle_s: float = 0.3) -> int:
                     break
                 first = stamp0 if first is None else first
                 last_rel = (stamp0 - first) / 1e9
-                stamp = pacer.wait(last_rel)
-                for topic, m in group:
-                    send(topic, m.fields, stamp, m.header["frame_id"])
+                send_at([(topic, m.fields, m.header["frame_id"]) for topic, m in group], last_rel)
                 seq += 1
                 state["frames"] = seq
         else:
@@ -258,10 +279,8 @@ def publish_live(rt, source, cfg, state: dict, settle_s: float = 0.3) -> int:
                         break
                     first = f.stamp_ns if first is None else first
                     last_rel = (f.stamp_ns - first) / 1e9
-                    stamp = pacer.wait(last_rel)
                     msgs = frame_messages(f, cfg.color_jpeg, cfg.jpeg_quality)
-                    for topic, fields, fid in msgs:
-                        send(topic, fields, stamp, fid)
+                    send_at(msgs, last_rel)
                     if writer is not None:
                         enc = [(t, codec.encode(codec.make_header(_schema(t), f.seq, f.stamp_ns, fid), fl, validate=False))
                                for t, fl, fid in msgs]

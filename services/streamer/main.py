@@ -7,6 +7,7 @@ configured every net.* publisher is a CURVE server that only allow-listed receiv
 """
 from __future__ import annotations
 
+import gc
 import logging
 import os
 
@@ -94,6 +95,7 @@ def run(args) -> int:
     if cfg.skeleton_two_paths:
         event(log, logging.INFO, "net.skeleton on two paths", endpoints=[pub_skel.endpoint, skelcodec.bind_second_path(pub_skel)])
     seq = 0
+    gc.freeze()  # start-up objects (imports, codecs) out of the collector's way: shorter GC pauses per frame
     try:
         while rt.running:
             for m in bus.poll(10 if worker.busy else 100):
