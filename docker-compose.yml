@@ -5,8 +5,8 @@
 #   receiver host:         BODYCAST_SENDER_HOST=<sender address> docker-compose -p bodycast-receiver --profile receiver up
 #   both, end to end, as two hosts on one machine: bash scripts/compose-two-hosts.sh
 # Every service: config from BODYCAST_* env, `bodycast health NAME` as healthcheck, root filesystem
-# read-only: state only in ./out mounted at /data (sensor frame cache and numba JIT cache in
-# /data/cache, the received video in /data/received.mp4).
+# read-only: state only in ./out mounted at /data (sensor frame cache, numba JIT, Mesa and
+# matplotlib caches in /data/cache, CURVE keys in /data/keys, the received video /data/received.mp4).
 version: "3.8"
 
 x-service: &service

@@ -75,6 +75,7 @@ from __future__ import annotations
 import zlib
 from collections import Counter
 from math import atan2, cos, isfinite, pi, sin, sqrt
+from operator import sub
 from dataclasses import dataclass
 
 import numpy as np
@@ -506,7 +507,7 @@ class Encoder:
             for s in state:
                 bw.put(s, 2)
             st.state = list(state)
-        m = [_zz(a - b) for a, b in zip(R, st.R)]  # = dP_j - dP_parent(j); the root: dP_root
+        m = [2 * d if d >= 0 else -2 * d - 1 for d in map(sub, R, st.R)]  # dP_j - dP_parent(j); root: dP_root
         if st.has_orientation:
             rs = self._rot_step
             A = [0] * (3 * N_JOINTS)
@@ -691,7 +692,7 @@ class Decoder:
                 raise CorruptFrame("bad_bitstream", "tracking state > 2")
         m = r.rice(st.ks)
         npos = 3 * N_JOINTS
-        R = [a + _unzz(v) for a, v in zip(st.R, m)]
+        R = [a + (v >> 1 if not v & 1 else -((v + 1) >> 1)) for a, v in zip(st.R, m)]
         A = None
         if has_or:
             A = list(st.A)

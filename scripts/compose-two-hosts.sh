@@ -3,14 +3,16 @@
 # docker network: the receiver reaches the sender only through the streamer's published ports
 # (5631 net.scan, 5632 + 5682 net.skeleton) at BODYCAST_SENDER_HOST (default host.docker.internal,
 # the docker host as seen from the receiver's network). End to end: build the image if the sources
-# are newer than it, CURVE keys (out/keys), start the sender, wait until it is healthy, start the
-# receiver, wait for out/received.mp4, tear both down, print what was measured
-# (compose logs of both sides go to out/logs/compose-{sender,receiver}.log).
+# are newer than it, CURVE keys (out/keys), fill the sensor's frame cache once if it is empty, start
+# the sender (consumers first, then the sensor), wait until it is healthy, start the receiver, wait
+# for out/received.mp4, tear both down, print what was measured (compose logs of both sides go to
+# out/logs/compose-{sender,receiver}.log, one video frame to out/received-frame.png).
 #   bash scripts/compose-two-hosts.sh
 #   BODYCAST_TWO_HOSTS_CURVE=0 ...      plaintext instead of CURVE encryption
 #   BODYCAST_VIEWER_SECONDS=20 ...      length of the received video
 #   BODYCAST_SENDER_HOST=192.0.2.2 ...  reach the sender through another address of this machine
 #   BODYCAST_BUILD=1 / 0 ...            always rebuild the image / never (default: when sources are newer)
+#   BODYCAST_TWO_HOSTS_WARM=0 ...       no separate first sensor pass (it then renders live, < 30 Hz)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export BODYCAST_VIEWER_SECONDS=${BODYCAST_VIEWER_SECONDS:-20}
@@ -60,13 +62,17 @@ rm -f out/received.mp4 out/received-frame.png
 hjson() { docker exec "$1" env "BODYCAST_HOST_${2^^}=127.0.0.1" bodycast health "$2" --json 2>/dev/null || echo '{}'; }
 jget() { python3 -c 'import json, sys; print(json.loads(sys.argv[1] or "{}").get(sys.argv[2], ""))' "$1" "$2"; }
 
+answers() { docker exec "$1" env "BODYCAST_HOST_${2^^}=127.0.0.1" bodycast health "$2" >/dev/null 2>&1; }
+sender_c() { docker-compose "${S[@]}" ps -q "$1"; }
+
 # -- 3. sender host. A synthetic sensor renders its first pass live (slower than 30 Hz on a small
 # machine, and the other services slow it further) while filling its frame cache in out/cache/sensor;
 # later passes and runs replay the cache at exact 30 Hz. BODYCAST_TWO_HOSTS_WARM=1 (default) lets
-# the sensor finish that first pass alone before the rest starts (once; about 40 s on 2 cores).
+# the sensor finish that first pass alone before the rest starts (once; about 40-60 s on 2 cores).
 if [ "${BODYCAST_TWO_HOSTS_WARM:-1}" = 1 ]; then
   docker-compose "${S[@]}" up -d sensor 2>&1 | grep -v '^Creating\|^$' || true
-  c=$(docker-compose "${S[@]}" ps -q sensor); tw=$(now); sleep 3
+  c=$(sender_c sensor); tw=$(now)
+  until answers "$c" sensor; do [ "$(since "$tw" | cut -d. -f1)" -lt 120 ] || exit 1; sleep 0.5; done
   h=$(hjson "$c" sensor)
   if [ "$(jget "$h" from_cache)" != True ]; then
     log "sensor: no frame cache yet, rendering the session once (progress: sensor health)"
@@ -76,18 +82,25 @@ if [ "${BODYCAST_TWO_HOSTS_WARM:-1}" = 1 ]; then
     done
     log "sensor: frame cache filled in $(since "$tw") s ($(jget "$h" frames) frames)"
   fi
+  docker-compose "${S[@]}" stop sensor >/dev/null 2>&1   # the session starts over once every consumer listens
 fi
+# consumers first, then the source (PUB/SUB: what is sent before a subscriber connects is lost)
 t0=$(now)
-log "sender: docker-compose ${S[*]} up -d"
-docker-compose "${S[@]}" up -d 2>&1 | grep -v '^Creating\|^$' || true
+log "sender: docker-compose ${S[*]} up -d segmenter rigger streamer, then sensor"
+docker-compose "${S[@]}" up -d segmenter rigger streamer 2>&1 | grep -v '^Creating\|^$' || true
+for svc in segmenter rigger streamer; do
+  c=$(sender_c "$svc")
+  until answers "$c" "$svc"; do [ "$(since "$t0" | cut -d. -f1)" -lt 120 ] || { log "$svc does not answer"; docker logs --tail 20 "$c"; exit 1; }; sleep 0.5; done
+done
+docker-compose "${S[@]}" up -d sensor 2>&1 | grep -v '^Creating\|^Starting\|up-to-date\|^$' || true
 for svc in sensor segmenter rigger streamer; do
-  c=$(docker-compose "${S[@]}" ps -q "$svc")
+  c=$(sender_c "$svc")
   until [ "$(health "$c")" = healthy ]; do
     [ "$(since "$t0" | cut -d. -f1)" -lt 120 ] || { log "sender $svc not healthy"; docker logs --tail 20 "$c"; exit 1; }
     sleep 1
   done
 done
-t_sender=$(since "$t0"); log "sender healthy after $t_sender s"
+t_sender=$(since "$t0"); log "sender healthy after $t_sender s (docker healthcheck: every 10 s)"
 
 # -- 4. receiver host
 t1=$(now)

@@ -5,7 +5,10 @@ Every stage is its own process on loopback: the sensor (``bodycast sensor --sour
 instant each frame is due), the streamer (``bodycast streamer``), and a receiver (``bodycast.cli.probe receiver``) that
 decodes every net.skeleton payload with bodycast.skelcodec; latency = wall clock when the pose
 is decoded minus the stamp of the sensor.bodies message it came from. ``lost`` = net.skeleton
-sequence numbers missing between the first and last decoded frame. Target: p99 <= 5 ms.
+sequence numbers missing between the first and last decoded frame. Stages (medians):
+``upstream`` = the sensor's stamp to the streamer sending the net.skeleton frame (sensor wait and
+send, first hop, decode + skelcodec encode in the streamer), ``last_hop`` = streamer send to the
+receiver taking it off its socket, ``decode`` = that to the decoded pose. Target: p99 <= 5 ms.
 """
 from __future__ import annotations
 
@@ -86,6 +89,7 @@ def measure(frames: int = 300, input_path: str | None = None, offset: int | None
     span = (max(seqs) - min(seqs) + 1) if seqs else 0  # net.skeleton seqs from the first decoded frame
     lat = rep["latency_ms"]
     return {"frames": len(lat), **percentiles(lat), "lost": int(span - len(set(seqs))),
+            "upstream_p50_ms": percentiles(rep.get("upstream_ms", []))["p50_ms"],
             "last_hop_p50_ms": percentiles(rep.get("hop_ms", []))["p50_ms"],
             "decode_p50_ms": percentiles(rep.get("decode_ms", []))["p50_ms"],
             "mean_payload_bytes": round(rep["payload_bytes"] / max(1, rep["decoded"]), 2),

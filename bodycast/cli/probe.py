@@ -110,7 +110,7 @@ def _receiver(a) -> int:
     dec = skelcodec.Decoder()
     drops = DropCounter()
     rep = {"scan_decoded_wall_ns": None, "scan_id": None, "scan_bytes": None, "first_pose_wall_ns": None,
-           "latency_ms": [], "hop_ms": [], "decode_ms": [], "stamp_ns": [], "decoded": 0, "payload_bytes": 0,
+           "latency_ms": [], "hop_ms": [], "upstream_ms": [], "decode_ms": [], "stamp_ns": [], "decoded": 0, "payload_bytes": 0,
            "seqs": []}
     end = time.monotonic() + a.duration_s
     model = None
@@ -147,6 +147,7 @@ def _receiver(a) -> int:
                 rep["payload_bytes"] += len(m["payload"])
                 rep["latency_ms"].append((now - m.header["stamp_ns"]) / 1e6)
                 rep["hop_ms"].append((m.recv_wall_ns - m.transport["wall_ns"]) / 1e6)
+                rep["upstream_ms"].append((m.transport["wall_ns"] - m.header["stamp_ns"]) / 1e6)
                 rep["decode_ms"].append((now - m.recv_wall_ns) / 1e6)
                 rep["stamp_ns"].append(m.header["stamp_ns"])
                 rep["seqs"].append(m.header["seq"])

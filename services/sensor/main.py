@@ -175,14 +175,15 @@ class Pacer:
         frame's messages are encoded before that instant and sent right at it."""
         return self.wall0 + int((self.offset_s + rel_s) * 1e9), int((self.mono0 + self.offset_s + rel_s) * 1e9)
 
-    def wait(self, rel_s: float) -> int:
-        """Wait until rel_s is due; returns the wall-clock stamp (ns) of that instant."""
+    def wait(self, rel_s: float, coarse: bool = False) -> int:
+        """Wait until rel_s is due; returns the wall-clock stamp (ns) of that instant. ``coarse``:
+        up to a millisecond late, without polling busily through the last millisecond."""
         due = self.mono0 + self.offset_s + rel_s
         while self.rt.running:
             left = due - time.monotonic()
             if left <= 0:
                 break
-            self.rt.bus.poll(min(left, 0.05) * 1000)
+            self.rt.bus.poll(min(left, 0.05) * 1000 + (1 if coarse else 0))
         lag = time.monotonic() - due
         if lag > 0.1:
             self.state["late_frames"] += 1
@@ -244,9 +245,16 @@ def publish_live(rt, source, cfg, state: dict, settle_s: float = 0.3) -> int:
                 logs.event(rt.log, logging.WARNING, "sensor: frame not published", topic=topic, error=str(e))
         return stamp, out
 
+    enc_s = [0.005]  # running mean of the encoding time
+
     def send_at(msgs, rel_s):
-        """Encode the frame's messages, wait until rel_s is due, send them."""
+        """Wait until shortly before rel_s is due (not right after the previous frame, while the
+        services downstream are busy with it), encode the frame's messages, wait until rel_s is
+        due, send them."""
+        pacer.wait(rel_s - min(0.5 * period, 0.002 + 2 * enc_s[0]), coarse=True)
+        t0 = time.perf_counter()
         stamp, out = encode(msgs, rel_s)
+        enc_s[0] += 0.2 * (time.perf_counter() - t0 - enc_s[0])
         if pacer.wait(rel_s) != stamp:  # the source fell behind and the clock moved: re-stamp
             stamp, out = encode(msgs, rel_s)
         for topic, parts in out:

@@ -115,6 +115,9 @@ class Viewer:
         for sid in [s for s in self.skinners if s not in (model.scan_id, getattr(self.state.old_model, "scan_id", None))]:
             del self.skinners[sid]
         self.hud.on_scan(model.scan_id, len(model.vertices_m), len(model.faces), nbytes)
+        log.info("body model %d received: %d vertices, %d triangles, %d bytes", model.scan_id,
+                 len(model.vertices_m), len(model.faces), nbytes)
+        self._first_pose_logged = False
         if self.state.old_model is None:  # first model: the room goes around the person
             self.room = Room.around(model.vertices_m)
             self.nav.room = self.room
@@ -187,6 +190,9 @@ class Viewer:
         f = self.jitter.pop(int(now * 1e9))
         if f is not None:
             self.state.on_frame(f, now)
+            if self.state.model is not None and not getattr(self, "_first_pose_logged", True):
+                self._first_pose_logged = True  # the moment users see the person move
+                log.info("first animated pose of body model %d", self.state.scan_id)
             return True
         return False
 
