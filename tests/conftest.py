@@ -3,4 +3,5 @@ talks to (or collides with) a bodycast system already running on this host's def
 import os
 import random
 
-os.environ.setdefault("BODYCAST_PORT_OFFSET", str(random.Random(os.getpid()).randrange(31000, 33000, 10)))
+# below the ephemeral range (32768+), above the helpers' fixed offsets in most modules
+os.environ.setdefault("BODYCAST_PORT_OFFSET", str(random.Random(os.getpid()).randrange(20000, 26000, 10)))
