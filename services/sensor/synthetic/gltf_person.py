@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bodycast.makehuman import Person
 from bodycast.skeleton import JOINTS, PARENTS
 
 REQUIRED = ("SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ShoulderRight", "ElbowLeft", "ElbowRight",
@@ -30,29 +31,12 @@ _LIMBS = (("ShoulderLeft", "ElbowLeft"), ("ElbowLeft", "WristLeft"), ("ShoulderR
 
 
 @dataclass
-class GltfPerson:
-    """Same fields as bodycast.makehuman.Person (see there), plus ``segments`` for the Rig and
+class GltfPerson(Person):
+    """A bodycast.makehuman.Person read from a skinned glTF, plus ``segments`` for the Rig and
     ``rest_correction`` {segment: rotvec}."""
-    vertices: np.ndarray
-    faces: np.ndarray
-    uv: np.ndarray
-    colors: np.ndarray
-    material: np.ndarray
-    groups: dict
-    bone_names: list
-    bone_parents: np.ndarray
-    bone_heads: np.ndarray
-    bone_tails: np.ndarray
-    skin_joints: np.ndarray
-    skin_weights: np.ndarray
-    kinect_map: dict
     segments: dict = field(default_factory=dict)
     rest_correction: dict = field(default_factory=dict)
     name: str = "gltf"
-
-    @property
-    def height_m(self) -> float:
-        return float(self.vertices[:, 1].max() - self.vertices[:, 1].min())
 
 
 def _accessor(g, blob: bytes, i: int) -> np.ndarray:
