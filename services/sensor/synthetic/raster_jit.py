@@ -53,6 +53,21 @@ def zbuffer(pu, pv, n, nd, fid, W, H, cx, cy, fx, fy, zbuf, fbuf):
     return U0, V0, U1, V1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _pixel_bary(faces, pu_all, pv_all, f, u, v):
+    """Corner indices (a, b, c) of face f and the barycentric weights of pixel (u, v) in its
+    projection (pu_all, pv_all: (N,) projected vertex pixels)."""
+    a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+    x0, y0 = pu_all[a], pv_all[a]
+    x1, y1 = pu_all[b], pv_all[b]
+    x2, y2 = pu_all[c], pv_all[c]
+    area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    fu, fv = float(u), float(v)
+    w0 = ((x2 - x1) * (fv - y1) - (y2 - y1) * (fu - x1)) / area
+    w1 = ((x0 - x2) * (fv - y2) - (y0 - y2) * (fu - x2)) / area
+    return a, b, c, w0, w1, 1.0 - w0 - w1
+
+
 @njit(cache=True, nogil=True)
 def shade(fbuf, zbuf, bgz, faces, pu_all, pv_all, vcol, win, img, mask):
     """Write the person's interpolated vertex colours into img (H, W, 3) uint8 where its triangle
@@ -64,15 +79,7 @@ def shade(fbuf, zbuf, bgz, faces, pu_all, pv_all, vcol, win, img, mask):
             f = fbuf[v, u]
             if f < 0 or zbuf[v, u] >= bgz[v, u]:
                 continue
-            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            x0, y0 = pu_all[a], pv_all[a]
-            x1, y1 = pu_all[b], pv_all[b]
-            x2, y2 = pu_all[c], pv_all[c]
-            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-            fu, fv = float(u), float(v)
-            w0 = ((x2 - x1) * (fv - y1) - (y2 - y1) * (fu - x1)) / area
-            w1 = ((x0 - x2) * (fv - y2) - (y0 - y2) * (fu - x2)) / area
-            w2 = 1.0 - w0 - w1
+            a, b, c, w0, w1, w2 = _pixel_bary(faces, pu_all, pv_all, f, u, v)
             for k in range(3):
                 x = w0 * vcol[a, k] + w1 * vcol[b, k] + w2 * vcol[c, k]
                 img[v, u, k] = np.uint8(min(max(x, 0.0), 255.0))
@@ -217,15 +224,7 @@ def shade_striped(fbuf, zbuf, bgz, faces, pu_all, pv_all, vcol, k, sy, sa, sb, p
             f = fbuf[v, u]
             if f < 0 or zbuf[v, u] >= bgz[v, u]:
                 continue
-            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-            x0, y0 = pu_all[a], pv_all[a]
-            x1, y1 = pu_all[b], pv_all[b]
-            x2, y2 = pu_all[c], pv_all[c]
-            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-            fu, fv = float(u), float(v)
-            w0 = ((x2 - x1) * (fv - y1) - (y2 - y1) * (fu - x1)) / area
-            w1 = ((x0 - x2) * (fv - y2) - (y0 - y2) * (fu - x2)) / area
-            w2 = 1.0 - w0 - w1
+            a, b, c, w0, w1, w2 = _pixel_bary(faces, pu_all, pv_all, f, u, v)
             if np.isfinite(sy[a]) and np.isfinite(sy[b]) and np.isfinite(sy[c]):
                 y = w0 * sy[a] + w1 * sy[b] + w2 * sy[c]
                 kk = w0 * k[a] + w1 * k[b] + w2 * k[c]
