@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import sys
 
-import zmq
 from prometheus_client import CollectorRegistry, Counter, Histogram, start_http_server
 
 from . import config, registry
@@ -78,11 +77,7 @@ def run(args) -> int:
     if bad:
         print(f"bodycast tap: unknown topic(s) {', '.join(bad)}", file=sys.stderr)
         return 2
-    try:
-        rt = Runtime("tap", cfg)
-    except zmq.ZMQError as e:
-        print(f"bodycast tap: health endpoint: {e}", file=sys.stderr)
-        return 2
+    rt = Runtime("tap", cfg)
     metrics = Metrics()
     try:
         start_http_server(args.prometheus, addr=args.addr, registry=metrics.registry)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import sys
 import time
 
-import zmq
 
 from . import config, mcapio, registry
 from .bus import default_hwm
@@ -50,11 +49,7 @@ def run(args) -> int:
         if t not in reg.topics:
             print(f"bodycast record: unknown topic {t!r}", file=sys.stderr)
             return 2
-    try:
-        rt = Runtime("record", cfg)
-    except zmq.ZMQError as e:
-        print(f"bodycast record: health endpoint: {e}", file=sys.stderr)
-        return 2
+    rt = Runtime("record", cfg)
     try:
         w = mcapio.Writer(args.output, flush_interval_s=args.flush_interval)
     except OSError as e:

@@ -193,11 +193,7 @@ def run(args) -> int:
         return 2
     if args.realtime:  # before the first socket: libzmq's I/O thread inherits the policy
         go_realtime()
-    try:
-        rt = Runtime("replay", cfg)
-    except zmq.ZMQError as e:
-        print(f"bodycast replay: health endpoint: {e}", file=sys.stderr)
-        return 2
+    rt = Runtime("replay", cfg)
     stats = {"sent": 0, "bytes": 0, "passes": 0, "timed": 0, "late_ms": collections.deque(maxlen=100_000)}
     pubs: dict = {}
     rt.status_fn = lambda: {"file": args.file, **{k: v for k, v in stats.items() if k != "late_ms"},

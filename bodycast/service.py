@@ -52,7 +52,12 @@ class Runtime:
         if health and name in registry.load().services:
             self.health_sock = self.bus.ctx.socket(zmq.REP)
             self.health_sock.setsockopt(zmq.LINGER, 0)
-            self.health_sock.bind(registry.health_endpoint(name, bind=True))
+            ep = registry.health_endpoint(name, bind=True)
+            try:
+                self.health_sock.bind(ep)
+            except zmq.ZMQError as e:  # usually: the service already runs (or the port is taken)
+                self.health_sock.close()
+                raise zmq.ZMQError(e.errno, f"health endpoint {ep}: {e.strerror}") from None
             self.bus.add_handler(self.health_sock, self._answer)
         logs.event(self.log, logging.INFO, f"{name} started", pid=os.getpid())
 

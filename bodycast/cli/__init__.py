@@ -8,6 +8,8 @@ import argparse
 import importlib
 import sys
 
+import zmq
+
 # name -> (module, one-line description). Services keep one name everywhere (folder, command, compose).
 COMMANDS = {
     "sensor": ("services.sensor.main", "publish Kinect-v2-style streams: synthetic person, skeleton files, Azure Kinect recordings"),
@@ -67,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(mod.run(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except zmq.ZMQError as e:  # a port in use, a bad endpoint: one clear line, never a traceback
+        print(f"bodycast {name}: {e} (another bodycast process on these ports? see BODYCAST_PORT_OFFSET)",
+              file=sys.stderr)
+        return 2
     except BrokenPipeError:
         return 0
 
