@@ -25,6 +25,7 @@ class Topic:
     port: int
     max_bytes: int
     doc: str = ""
+    alt_port: int = 0  # a second endpoint carrying the same frames (0 = none)
 
     @property
     def endpoint(self) -> str:

@@ -80,6 +80,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import registry
 from .skeleton import N_JOINTS, PARENTS, TOPO_ORDER
 
 MAGIC = 0xB1
@@ -745,11 +746,12 @@ def max_errors(body: dict, decoded: dict) -> tuple[float, float]:
 
 
 # ---------------------------------------------------------------- transport: two TCP paths
-#: net.skeleton is also bound on ``port + ALT_PORT_DELTA`` (same socket, same frames). A receiver
+#: net.skeleton is also bound on its registry ``alt_port`` (same socket, same frames). A receiver
 #: connected to both gets every frame twice over two TCP connections and keeps the first copy
 #: (the bus skips the late one as a duplicate): one connection's loss recovery (a retransmit
 #: stalls TCP for ~an RTT plus the reordering window) no longer delays the frames behind it.
-ALT_PORT_DELTA = 50
+_T = registry.load().topic("net.skeleton")
+ALT_PORT_DELTA = _T.alt_port - _T.port  # endpoints keep any BODYCAST_PORT_OFFSET
 
 
 def alt_endpoint(endpoint: str) -> str:

@@ -17,7 +17,7 @@ def test_every_topic_has_one_known_publisher_and_an_existing_message_schema():
 
 def test_endpoints_are_unique_across_topics_and_services():
     reg = registry.load()
-    ports = [t.port for t in reg.topics.values()]
+    ports = [t.port for t in reg.topics.values()] + [t.alt_port for t in reg.topics.values() if t.alt_port]
     for svc in reg.services.values():
         ports += [v for k, v in svc.items() if k.endswith("_port")]
     assert len(ports) == len(set(ports)), sorted(ports)

@@ -126,6 +126,7 @@ def test_local_input_swap_and_bad_bodies(model, frames):
         for k in range(5):
             pbodies.publish({"bodies": [frames[k]]}, k)
         assert _pump(rx, viewer, 5, lambda now: viewer.state.state(now) == LIVE)
+        _pump(rx, viewer, 0.5)  # let the rest of the burst play out of the jitter buffer first
         # non-finite joints are rejected by the schema at the bus (counted there); a valid message
         # the viewer cannot use (all joints in one spot) is counted here and skipped
         applied = viewer.state.frames_applied

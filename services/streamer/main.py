@@ -31,7 +31,7 @@ SETTINGS = [
     Setting("texture_quality", scancodec.DEFAULT_QUALITY, "JPEG/WebP quality of the scan texture (lowered when the scan exceeds scan_max_bytes)", int),
     Setting("texture_format", "jpeg", "scan texture format on the wire: jpeg or webp"),
     Setting("scan_max_bytes", scancodec.DEFAULT_MAX_BYTES, "largest net.scan payload, bytes", int),
-    Setting("skeleton_two_paths", True, "also bind net.skeleton on port + 50: receivers that connect both get each frame over two TCP connections (a loss on one no longer stalls the stream)", bool),
+    Setting("skeleton_two_paths", True, "also bind net.skeleton on its registry alt_port (5682): receivers that connect both get each frame over two TCP connections (a loss on one no longer stalls the stream)", bool),
     Setting("scan_sndbuf", 16384, "TCP send buffer of the net.scan socket, bytes: bounds how much scan data can queue ahead of skeleton frames on a slow link", int),
 ]
 
