@@ -1,18 +1,21 @@
-# bodycast in containers, one image (Dockerfile; base from docker/base-image.sh, no registry needed):
-#   build once per host:   bash docker/base-image.sh && nice -n 19 docker build -t bodycast:latest .
-#   one host (demo):       docker-compose --profile sender --profile receiver up
-#   sender host:           docker-compose -p bodycast-sender --profile sender up
-#   receiver host:         BODYCAST_HOST_STREAMER=<sender address> docker-compose -p bodycast-receiver --profile receiver up
-#   both, end to end, as two hosts on one machine: bash scripts/compose-two-hosts.sh
-# Every service: config from BODYCAST_* env (the same names the services read: `bodycast config NAME`), `bodycast health NAME` as healthcheck, root filesystem
-# read-only: state only in ./out mounted at /data (sensor frame cache, numba JIT, Mesa and
-# matplotlib caches in /data/cache, CURVE keys in /data/keys, the received video /data/received.mp4).
-version: "3.8"
+# bodycast in containers. README "Deploy on two hosts" has the commands; in short:
+#   images, once per host:   bash docker/build-images.sh   (no registry: the base is built locally)
+#   one host, first try:     docker compose up             (.env: COMPOSE_PROFILES=sender,receiver,web)
+#   sender host:             COMPOSE_PROFILES=sender docker compose -p bodycast-sender up
+#   receiver host:           COMPOSE_PROFILES=receiver BODYCAST_HOST_STREAMER=<sender address> docker compose -p bodycast-receiver up
+#   both as two hosts on one machine, checked end to end: bash tests/e2e/run.sh
+# Profiles: sender, receiver, web (the WebXR page), tap (Prometheus), taps (Foxglove, Rerun),
+# replay (an MCAP recording instead of the sensor), record (topics into the data volume), pose.
+# Works with docker-compose 1.29 and the Compose v2 plugin (tried: 1.29.2, 2.26.1): only keys
+# both accept. Every service: config from BODYCAST_* env (the names the services read:
+# `bodycast config NAME`), `bodycast health NAME` as healthcheck, a non-root user (10001), a
+# read-only root filesystem, state only in the data volume at /data (sensor frame cache, numba JIT
+# and Mesa caches in /data/cache, recordings in /data/recordings, the received video
+# /data/received.mp4). The volume is the project's named volume `data`; BODYCAST_DATA=/abs/path
+# mounts a host folder instead (owned by uid 10001).
 
 x-service: &service
-  image: bodycast:latest
-  build: .
-  volumes: ["./out:/data"]
+  volumes: ["${BODYCAST_DATA:-data}:/data"]
   read_only: true
   tmpfs: ["/tmp"]
   stop_grace_period: 10s
@@ -26,15 +29,14 @@ x-env: &env
   BODYCAST_HOST_STREAMER: ${BODYCAST_HOST_STREAMER:-streamer}
   BODYCAST_LOG_LEVEL: ${BODYCAST_LOG_LEVEL:-info}
   BODYCAST_SENSOR_CACHE_DIR: /data/cache/sensor
-  NUMBA_CACHE_DIR: /data/cache/numba
-  XDG_CACHE_HOME: /data/cache/xdg    # Mesa shader cache, matplotlib font cache (pyvista imports it)
-  XDG_CONFIG_HOME: /tmp/config       # matplotlib config dir, per container (tmpfs)
 
 # health endpoints bind to loopback inside each container: the check asks 127.0.0.1, not the
 # service name the other services use (BODYCAST_HOST_<NAME>)
 services:
   sensor:
     <<: *service
+    image: bodycast-sensor:latest
+    build: {context: ., target: sensor}
     profiles: ["sender"]
     environment:
       <<: *env
@@ -47,55 +49,65 @@ services:
       BODYCAST_SENSOR_COLOR_JPEG: "true"   # 1080p colour as JPEG on the compose network (raw bgr8 is 186 MB/s)
       BODYCAST_SENSOR_LOOP: "true"         # synthetic: first pass renders (and caches), later passes replay at exact 30 Hz
     command: ["sensor"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SENSOR=127.0.0.1", "bodycast", "health", "sensor"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SENSOR=127.0.0.1", "bodycast", "health", "sensor"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   segmenter:
     <<: *service
-    profiles: ["sender"]
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["sender", "replay"]
     environment: *env
     command: ["segmenter"]
     # best effort (it drops a backlog, scans need 2 frames): on a shared small machine the viewer's
     # software rendering gets the CPU first (2 cores: ~12 instead of ~2.5 distinct renders per second)
     cpu_shares: 256
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SEGMENTER=127.0.0.1", "bodycast", "health", "segmenter"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_SEGMENTER=127.0.0.1", "bodycast", "health", "segmenter"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   rigger:
     <<: *service
-    profiles: ["sender"]
+    image: bodycast-rigger:latest
+    build: {context: ., target: rigger}
+    profiles: ["sender", "replay"]
     environment: *env
     command: ["rigger"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_RIGGER=127.0.0.1", "bodycast", "health", "rigger"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_RIGGER=127.0.0.1", "bodycast", "health", "rigger"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   streamer:
     <<: *service
-    profiles: ["sender"]
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["sender", "replay"]
     environment:
       <<: *env
-      BODYCAST_STREAMER_CURVE_SECRET: ${BODYCAST_STREAMER_CURVE_SECRET:-}   # e.g. /data/keys/streamer.key_secret
-      BODYCAST_STREAMER_CURVE_ALLOW: ${BODYCAST_STREAMER_CURVE_ALLOW:-}     # e.g. /data/keys/receivers/
+      BODYCAST_STREAMER_CURVE_SECRET: ${BODYCAST_STREAMER_CURVE_SECRET:-}   # a .key_secret file in /data, or the Z85 secret
+      BODYCAST_STREAMER_CURVE_ALLOW: ${BODYCAST_STREAMER_CURVE_ALLOW:-}     # a folder of receivers' .key files, or Z85 keys
     command: ["streamer"]
     # net.scan, net.skeleton and its second TCP path: what the receiver host reaches
     ports: ["5631:5631", "5632:5632", "5682:5682"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_STREAMER=127.0.0.1", "bodycast", "health", "streamer"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_STREAMER=127.0.0.1", "bodycast", "health", "streamer"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   viewer:
     <<: *service
+    image: bodycast-viewer:latest
+    build: {context: ., target: viewer}
     profiles: ["receiver"]
     environment:
       <<: *env
-      BODYCAST_VIEWER_CURVE_SECRET: ${BODYCAST_VIEWER_CURVE_SECRET:-}   # e.g. /data/keys/viewer.key_secret
-      BODYCAST_VIEWER_CURVE_SERVER: ${BODYCAST_VIEWER_CURVE_SERVER:-}   # e.g. /data/keys/streamer.key
+      BODYCAST_VIEWER_CURVE_SECRET: ${BODYCAST_VIEWER_CURVE_SECRET:-}   # its own .key_secret file or Z85 secret
+      BODYCAST_VIEWER_CURVE_SERVER: ${BODYCAST_VIEWER_CURVE_SERVER:-}   # the streamer's public key (file or Z85)
       BODYCAST_VIEWER_WAIT_S: ${BODYCAST_VIEWER_WAIT_S:-300}   # the sender needs a front and a back view, then builds the model
       BODYCAST_VIEWER_DURATION: ${BODYCAST_VIEWER_DURATION:-30}
+      BODYCAST_VIEWER_CAMERA: ${BODYCAST_VIEWER_CAMERA:-auto}
+      BODYCAST_VIEWER_HUD: ${BODYCAST_VIEWER_HUD:-true}
       BODYCAST_VIEWER_OUTPUT: /data/received.mp4
       BODYCAST_VIEWER_GAMEPAD: "off"
     command: ["viewer"]
     restart: "no"
     cpu_shares: 2048
     # the docker host itself, for a sender whose ports are published on this machine
-    # (scripts/compose-two-hosts.sh: BODYCAST_HOST_STREAMER=host.docker.internal)
+    # (tests/e2e/run.sh: BODYCAST_HOST_STREAMER=host.docker.internal)
     extra_hosts: ["host.docker.internal:host-gateway"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VIEWER=127.0.0.1", "bodycast", "health", "viewer"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VIEWER=127.0.0.1", "bodycast", "health", "viewer"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   # The WebXR page (services/viewer/README.md, "Web page and VR"): a second viewer on the receiver
   # host with no window, serving the page and its poses on port 8090, published on the receiver
@@ -104,6 +116,8 @@ services:
   # BODYCAST_VIEWER_WEB_NAMES=<receiver's LAN address> (the self-signed certificate's names).
   viewer-web:
     <<: *service
+    image: bodycast-viewer:latest
+    build: {context: ., target: viewer}
     profiles: ["web"]
     environment:
       <<: *env
@@ -119,35 +133,89 @@ services:
     command: ["viewer"]
     ports: ["${BODYCAST_WEB_PUBLISH:-127.0.0.1}:${BODYCAST_WEB_PORT:-8090}:8090"]
     extra_hosts: ["host.docker.internal:host-gateway"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VIEWER=127.0.0.1", "bodycast", "health", "viewer"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VIEWER=127.0.0.1", "bodycast", "health", "viewer"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+  # Bandwidth per topic for Prometheus (bodycast_bytes_total{topic=...} and friends) at
+  # http://<host>:9109/metrics, on the sender host (it taps the sender's topics) or a receiver
+  # host (BODYCAST_HOST_STREAMER=<sender address>: net.scan, net.skeleton only).
+  tap:
+    <<: *service
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["tap"]
+    environment:
+      <<: *env
+      BODYCAST_TAP_CURVE_SECRET: ${BODYCAST_TAP_CURVE_SECRET:-}   # the tap's key pair when the streamer uses CURVE
+      BODYCAST_TAP_CURVE_SERVER: ${BODYCAST_TAP_CURVE_SERVER:-}   # the streamer's public key
+    command: ["tap", "--prometheus", "9109", "--addr", "0.0.0.0", "--topics", "${BODYCAST_TAP_TOPICS:-net.scan net.skeleton}"]
+    ports: ["${BODYCAST_TAP_PUBLISH:-127.0.0.1}:${BODYCAST_TAP_PORT:-9109}:9109"]
+    extra_hosts: ["host.docker.internal:host-gateway"]
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_TAP=127.0.0.1", "bodycast", "health", "tap"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   # Look at the running sender in Foxglove / Rerun (beside the other services; attach and detach
   # at will: the pipeline never waits for a tap). Foxglove app: open ws://<docker host>:8765 with
   # docs/foxglove-layout.json. Rerun viewer: rerun --connect rerun+http://<docker host>:9876/proxy
-  # (the same stream is also written to out/tap.rrd).
+  # (the same stream is also written to /data/tap.rrd).
   tap-foxglove:
     <<: *service
-    profiles: ["tap-foxglove", "taps"]
+    image: bodycast-taps:latest
+    build: {context: ., target: taps}
+    profiles: ["taps"]
     environment: *env
     command: ["tap", "--foxglove", "8765", "--addr", "0.0.0.0"]
     ports: ["8765:8765"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_TAP=127.0.0.1", "bodycast", "health", "tap"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_TAP=127.0.0.1", "bodycast", "health", "tap"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   tap-rerun:
     <<: *service
-    profiles: ["tap-rerun", "taps"]
+    image: bodycast-taps:latest
+    build: {context: ., target: taps}
+    profiles: ["taps"]
     environment: *env
     command: ["tap", "--rerun", "--rerun-port", "9876", "--rerun-save", "/data/tap.rrd", "--addr", "0.0.0.0"]
     ports: ["9876:9876"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_TAP=127.0.0.1", "bodycast", "health", "tap"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_TAP=127.0.0.1", "bodycast", "health", "tap"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+  # An MCAP recording from the data volume instead of the sensor (`bodycast replay`): with the
+  # replay profile the segmenter, rigger and streamer start without the sensor, and the replay
+  # answers at the sensor's name. COMPOSE_PROFILES=replay,receiver BODYCAST_REPLAY_FILE=/data/recordings/x.mcap
+  replay:
+    <<: *service
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["replay"]
+    environment: *env
+    networks: {default: {aliases: [sensor]}}
+    command: ["replay", "${BODYCAST_REPLAY_FILE:-/data/recordings/session.mcap}", "--rate", "${BODYCAST_REPLAY_RATE:-1}",
+              "--loop", "${BODYCAST_REPLAY_LOOP:-true}", "--settle", "3"]
+    restart: "no"
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_REPLAY=127.0.0.1", "bodycast", "health", "replay"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+  # Chosen topics into the data volume until stopped (`bodycast record`; a chunk is flushed every
+  # second, and each start writes a new file named by its start time).
+  # COMPOSE_PROFILES=record BODYCAST_RECORD_TOPICS="sensor.color sensor.depth ..." docker compose up record
+  record:
+    <<: *service
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["record"]
+    environment:
+      <<: *env
+      BODYCAST_RECORD_CURVE_SECRET: ${BODYCAST_RECORD_CURVE_SECRET:-}   # for net.* topics of a CURVE streamer
+      BODYCAST_RECORD_CURVE_SERVER: ${BODYCAST_RECORD_CURVE_SERVER:-}
+    command: ["record", "-o", "/data/recordings/session-%Y%m%d-%H%M%S.mcap", "--topics",
+              "${BODYCAST_RECORD_TOPICS:-sensor.calibration sensor.color sensor.depth sensor.body_index sensor.bodies}"]
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_RECORD=127.0.0.1", "bodycast", "health", "record"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
   # The skeleton from colour and depth alone (cameras without body tracking, or the synthetic
-  # sensor without its own): BODYCAST_SENSOR_BODIES=false docker-compose --profile sender --profile pose up
+  # sensor without its own): BODYCAST_SENSOR_BODIES=false COMPOSE_PROFILES=sender,receiver,pose
   # It stands in for the sensor on sensor.bodies / sensor.body_index (same ports: the registry's
-  # stand_in), so it shares the sensor container's network namespace; the image must hold the
-  # device-and-pose environment (.venv-device from requirements-device.txt, numpy < 2, mediapipe).
+  # stand_in), so it shares the sensor container's network namespace; its image holds the
+  # device-and-pose environment (requirements-device.txt, numpy < 2, mediapipe).
   pose:
     <<: *service
+    image: bodycast-device:latest
+    build: {context: ., target: device}
     profiles: ["pose"]
     network_mode: "service:sensor"
     depends_on: [sensor]
@@ -155,4 +223,7 @@ services:
       <<: *env
       BODYCAST_POSE_WIDTH_PX: ${BODYCAST_POSE_WIDTH_PX:-640}
     command: ["pose"]
-    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_POSE=127.0.0.1", "bodycast", "health", "pose"], interval: 10s, timeout: 5s, retries: 3, start_period: 30s}
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_POSE=127.0.0.1", "bodycast", "health", "pose"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+volumes:
+  data: {}

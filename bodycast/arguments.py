@@ -34,3 +34,9 @@ def command(prog: str, module: str, description: str) -> tuple[Parser, ModuleTyp
     p = Parser(prog=prog, description=getattr(mod, "DESCRIPTION", description))
     mod.add_arguments(p)
     return p, mod
+
+
+def words(values) -> list[str]:
+    """Items given apart (``--topics a b``) or several in one argument split by spaces or commas
+    (``--topics "a b"``, ``--topics a,b``: compose passes one variable as one argument)."""
+    return [w for v in values or () for w in v.replace(",", " ").split()]

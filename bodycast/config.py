@@ -49,21 +49,27 @@ def _check(s: Setting, value, source: str):
     return value
 
 
+def boolean(raw: str) -> bool:
+    """'1'/'true'/'yes'/'on' -> True, '0'/'false'/'no'/'off'/'' -> False (any case); else ValueError
+    (argparse turns it into a usage error when used as a ``type``)."""
+    v = raw.strip().lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off", ""):
+        return False
+    raise ValueError(f"{raw!r}: expected true/false")
+
+
 def _parse(s: Setting, raw: str):
     if s.type is bool:
-        v = raw.strip().lower()
-        if v in ("1", "true", "yes", "on"):
-            return True
-        if v in ("0", "false", "no", "off", ""):
-            return False
-        raise ValueError(f"{s.env}={raw!r}: expected true/false")
+        try:
+            return boolean(raw)
+        except ValueError:
+            raise ValueError(f"{s.env}={raw!r}: expected true/false") from None
     try:
         return s.type(raw)
     except ValueError as e:
         raise ValueError(f"{s.env}={raw!r}: {e}") from None
-
-
-
 
 
 def add_flags(parser: argparse.ArgumentParser, settings: list[Setting]) -> None:

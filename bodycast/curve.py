@@ -187,6 +187,14 @@ def relay_hooks(server: tuple | None, client: tuple | None):
     return hook
 
 
+def client_settings(who: str) -> list:
+    """The two settings of a CURVE client (a viewer, a tap, a recorder attached to an encrypted
+    streamer): its own key pair and the server's public key. ``who`` names it in the docs."""
+    from .config import Setting
+    return [Setting("curve_secret", "", f"{who}'s CURVE key pair (.key_secret file or Z85 secret); empty = no encryption"),
+            Setting("curve_server", "", "the streamer's CURVE public key (.key file or Z85), needed with curve_secret")]
+
+
 def from_config(cfg, ctx: zmq.Context, service: str, side: str):
     """Hook + description from settings ``curve_secret``, ``curve_allow`` (server side) or
     ``curve_server`` (client side). Returns (hook or None, Allow or None)."""

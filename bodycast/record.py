@@ -10,23 +10,35 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
+import zmq
 
-from . import config, mcapio, registry
+from . import config, curve, mcapio, registry
+from .arguments import words
 from .bus import default_hwm
 from .service import Runtime
 
 DESCRIPTION = __doc__
 PROGRESS_S = 5.0
 
+#: the common settings, and a CURVE client's for an encrypted streamer (BODYCAST_RECORD_CURVE_*)
+SETTINGS = [*config.COMMON, *config.scoped("record", curve.client_settings("the recorder"))]
+
 
 def add_arguments(p):
-    p.add_argument("-o", "--output", required=True, metavar="FILE.mcap", help="file to write (overwritten)")
-    p.add_argument("--topics", nargs="+", metavar="T", help="topics to record (default: every registry topic)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.mcap", help="file to write (overwritten; strftime fields such as %%Y%%m%%d-%%H%%M%%S are filled "
+                        "in with the start time, so a restarted recorder never overwrites the last file)")
+    p.add_argument("--topics", nargs="+", metavar="T", help="topics to record, apart or in one argument split by spaces or commas (default: every registry topic)")
     p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds (0 = until a signal)")
     p.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
                    help="write a chunk at least every S seconds (what a SIGKILL can lose)")
-    config.add_flags(p, config.COMMON)
+    config.add_flags(p, SETTINGS)
+
+
+def output_path(pattern: str, t: float | None = None) -> str:
+    """``pattern`` with its strftime fields filled in from local time ``t`` (s since the epoch; now)."""
+    return time.strftime(pattern, time.localtime(t)) if "%" in pattern else pattern
 
 
 def summary(per_topic: dict, elapsed_s: float, bus=None) -> str:
@@ -42,15 +54,18 @@ def summary(per_topic: dict, elapsed_s: float, bus=None) -> str:
 
 
 def run(args) -> int:
-    cfg = config.load(config.COMMON, args)
+    cfg = config.load(SETTINGS, args)
     reg = registry.load()
-    topics = args.topics or list(reg.topics)
+    topics = words(args.topics) or list(reg.topics)
     for t in topics:
         if t not in reg.topics:
             print(f"bodycast record: unknown topic {t!r}", file=sys.stderr)
             return 2
-    rt = Runtime("record", cfg)
+    hook, _ = curve.from_config(cfg, zmq.Context.instance(), "record", "client")
+    rt = Runtime("record", cfg, hook=hook)
+    args.output = output_path(args.output)
     try:
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         w = mcapio.Writer(args.output, flush_interval_s=args.flush_interval)
     except OSError as e:
         print(f"bodycast record: cannot write {args.output}: {e}", file=sys.stderr)

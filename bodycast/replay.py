@@ -48,7 +48,8 @@ SPIN_S = 0.0015
 def add_arguments(p):
     p.add_argument("file", metavar="FILE.mcap")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="speed factor (2 = twice as fast, 0 = no waits)")
-    p.add_argument("--loop", action="store_true", help="repeat until stopped")
+    p.add_argument("--loop", nargs="?", const=True, default=False, type=config.boolean, metavar="BOOL",
+                   help="repeat until stopped (--loop, or --loop true|false as compose passes it)")
     p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds (latched topics still sent)")
     p.add_argument("--topics", nargs="+", metavar="T", help="replay only these topics")
     p.add_argument("--paused", action="store_true", help="start paused; SIGUSR1 or Enter (on a tty) resumes")

@@ -43,9 +43,11 @@ from __future__ import annotations
 import sys
 from collections import Counter
 
+import zmq
 from prometheus_client import CollectorRegistry, Counter as PromCounter, Histogram, start_http_server
 
-from . import config, registry
+from . import config, curve, registry
+from .arguments import words
 from .scene import DEFAULT_MESH_HZ, mesh_hz_arg
 from .service import Runtime
 
@@ -59,6 +61,9 @@ HEAVY = ("sensor.color", "sensor.depth", "sensor.body_index", "sensor.truth", "s
 SKIPPABLE = HEAVY
 
 
+#: the common settings, and a CURVE client's for an encrypted streamer (BODYCAST_TAP_CURVE_*)
+SETTINGS = [*config.COMMON, *config.scoped("tap", curve.client_settings("the tap"))]
+
 
 def add_arguments(p):
     p.add_argument("--prometheus", type=int, metavar="PORT", help="HTTP port for /metrics")
@@ -70,8 +75,8 @@ def add_arguments(p):
     p.add_argument("--mesh-hz", type=mesh_hz_arg, default=DEFAULT_MESH_HZ, metavar="HZ",
                    help="Foxglove / Rerun: meshes per second per mesh stream (0 = all)")
     p.add_argument("--addr", default="127.0.0.1", help="address to serve on (0.0.0.0 in containers)")
-    p.add_argument("--topics", nargs="+", metavar="T", help="topics to tap (default: all)")
-    config.add_flags(p, config.COMMON)
+    p.add_argument("--topics", nargs="+", metavar="T", help="topics to tap, apart or in one argument split by spaces or commas (default: all)")
+    config.add_flags(p, SETTINGS)
 
 
 class Metrics:
@@ -217,14 +222,15 @@ def run(args) -> int:
         print("bodycast tap: name at least one of --prometheus PORT, --foxglove PORT, --rerun, --rerun-save FILE, "
               "--rerun-connect URL", file=sys.stderr)
         return 2
-    cfg = config.load(config.COMMON, args)
+    cfg = config.load(SETTINGS, args)
     reg = registry.load()
-    topics = args.topics or list(reg.topics)
+    topics = words(args.topics) or list(reg.topics)
     bad = [t for t in topics if t not in reg.topics]
     if bad:
         print(f"bodycast tap: unknown topic(s) {', '.join(bad)}", file=sys.stderr)
         return 2
-    rt = Runtime("tap", cfg)
+    hook, _ = curve.from_config(cfg, zmq.Context.instance(), "tap", "client")
+    rt = Runtime("tap", cfg, hook=hook)
     metrics = fox = rer = None
     try:
         if args.prometheus is not None:

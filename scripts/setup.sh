@@ -18,7 +18,7 @@ fi
 
 [ -x .venv/bin/python ] || { echo "setup: creating .venv"; $PY -m venv .venv; }
 stamp=.venv/.bodycast-stamp
-want=$(cat requirements.txt pyproject.toml | sha256sum | cut -d' ' -f1)
+want=$(cat requirements.txt requirements/*.txt pyproject.toml | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   echo "setup: installing Python packages (pinned in requirements.txt)"
   .venv/bin/python -m pip install -q --upgrade pip
@@ -43,4 +43,6 @@ if [ "$(cat "$dstamp" 2>/dev/null)" != "$dwant" ]; then
 fi
 
 bash scripts/fetch-person.sh .assets/makehuman
+# where Docker is installed: `docker compose` (v2) beside Debian's docker-compose 1.29
+bash docker/compose-plugin.sh || echo "setup: no Compose v2 plugin (docker-compose 1.29 still works)" >&2
 echo "setup: ready (.venv, .venv-device, .assets/makehuman)"

@@ -9,6 +9,10 @@ import pytest
 import helpers_data
 from bodycast.makehuman import PersonMissing
 
+# The container end-to-end test (tests/e2e) is CI's second stage (tests/e2e/run.sh), not part
+# of the unit suite: it needs a Docker Engine, built images and minutes of wall time.
+collect_ignore = [] if os.environ.get("BODYCAST_E2E") == "1" else ["e2e"]
+
 # below the ephemeral range (32768+), above the helpers' fixed offsets in most modules
 os.environ.setdefault("BODYCAST_PORT_OFFSET", str(random.Random(os.getpid()).randrange(20000, 26000, 10)))
 

@@ -108,6 +108,8 @@ def test_nothing_writes_settings_into_the_environment():
 def test_compose_uses_the_services_variable_names():
     """docker-compose.yml sets only variables some service (or the runtime) reads."""
     known = {s.env for service in SERVICES for s in settings_of(service)}
+    from bodycast import record, tap
+    known |= {s.env for s in [*tap.SETTINGS, *record.SETTINGS]}  # the tap and record profiles
     known |= {"BODYCAST_HEALTH_BIND"} | {f"BODYCAST_HOST_{svc.upper()}" for svc in SERVICES}
     compose = (ROOT / "docker-compose.yml").read_text()
     used = set(re.findall(r"^\s+(BODYCAST_[A-Z0-9_]+):", compose, re.M))

@@ -14,37 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from helpers_imports import imports
+
 ROOT = Path(__file__).resolve().parent.parent
 SERVICES = sorted(p.name for p in (ROOT / "services").iterdir() if p.is_dir() and (p / "__init__.py").exists())
-
-
-def _package(path: Path) -> list[str]:
-    """Dotted package of a module file, as a list (``services/rigger/align.py`` -> services.rigger)."""
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    return parts[:-1]
-
-
-def _imports(path: Path) -> set[str]:
-    """Every module name a file imports: ``from a import b`` gives ``a`` and ``a.b`` (b may be a module)."""
-    out = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            out |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:  # relative: resolve against the file's package
-                pkg = _package(path)
-                base = pkg[:len(pkg) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module
-            out.add(mod)
-            out |= {f"{mod}.{a.name}" for a in node.names}
-        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
-                and isinstance(node.args[0].value, str) \
-                and (getattr(node.func, "attr", None) == "import_module" or getattr(node.func, "id", None)
-                     in ("import_module", "__import__")):
-            out.add(node.args[0].value)
-    return out
 
 
 def _under(m: str, top: str) -> bool:
@@ -60,7 +33,7 @@ def _files(folder: str) -> list[Path]:
 def test_the_floor_never_imports_services_or_benchmarks():
     """All of bodycast/, the CLI included."""
     for p in _files("bodycast"):
-        for m in _imports(p):
+        for m in imports(p):
             assert not _under(m, "services"), f"{p.relative_to(ROOT)}: imports {m}"
             assert not _under(m, "benchmarks"), f"{p.relative_to(ROOT)}: imports {m}"
             if "cli" not in p.relative_to(ROOT / "bodycast").parts:
@@ -70,7 +43,7 @@ def test_the_floor_never_imports_services_or_benchmarks():
 @pytest.mark.parametrize("service", SERVICES)
 def test_a_service_never_imports_another_service_the_cli_or_benchmarks(service):
     for p in _files(f"services/{service}"):
-        for m in _imports(p):
+        for m in imports(p):
             where = f"{p.relative_to(ROOT)}: imports {m}"
             assert not _under(m, "bodycast.cli"), where
             assert not _under(m, "benchmarks"), where
@@ -80,17 +53,18 @@ def test_a_service_never_imports_another_service_the_cli_or_benchmarks(service):
 
 def test_benchmarks_never_import_the_cli():
     for p in _files("benchmarks"):
-        for m in _imports(p):
+        for m in imports(p):
             assert not _under(m, "bodycast.cli"), f"{p.relative_to(ROOT)}: imports {m}"
 
 
 def test_the_checks_see_relative_and_dynamic_imports(tmp_path, monkeypatch):
-    monkeypatch.setitem(globals(), "ROOT", tmp_path)
+    import helpers_imports
+    monkeypatch.setattr(helpers_imports, "ROOT", tmp_path)
     f = tmp_path / "services" / "rigger" / "x.py"
     f.parent.mkdir(parents=True)
     f.write_text("from ..viewer import app\nfrom . import build\nimport importlib\n"
                  "importlib.import_module('benchmarks.rigger')\nfrom bodycast import cli\n")
-    assert {"services.viewer.app", "services.rigger.build", "benchmarks.rigger", "bodycast.cli"} <= _imports(f)
+    assert {"services.viewer.app", "services.rigger.build", "benchmarks.rigger", "bodycast.cli"} <= imports(f)
 
 
 def _defines(path: Path) -> set[str]:

@@ -117,3 +117,17 @@ def test_sigkill_mid_recording_leaves_a_readable_truncated_file(sensor, tmp_path
     assert 30 <= n <= 90  # at most ~1 s (one flush interval) plus the chunk in progress lost
     j = json.loads(h.run(["info", str(out), "--json"], OFFSET).stdout)
     assert j["truncated"] and j["messages"] == n and j["topics"]["sensor.bodies"]["messages"] == n
+
+
+def test_a_strftime_name_and_one_argument_of_topics_as_compose_passes_them(tmp_path):
+    """The record profile: ``-o /data/recordings/session-%Y%m%d-%H%M%S.mcap`` (a restarted recorder
+    writes a new file, folders made) and ``--topics "a b"`` from one variable."""
+    from bodycast.record import output_path
+    assert output_path("s-%Y%m%d.mcap", 0) == time.strftime("s-%Y%m%d.mcap", time.localtime(0))
+    assert output_path("plain.mcap") == "plain.mcap"
+    r = h.run(["record", "-o", str(tmp_path / "new" / "s-%Y.mcap"), "--topics", "sensor.bodies sensor.calibration",
+               "--duration", "0.3"], OFFSET)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "new" / time.strftime("s-%Y.mcap")).exists()
+    r = h.run(["record", "-o", str(tmp_path / "x.mcap"), "--topics", "sensor.bodies,no.such"], OFFSET)
+    assert r.returncode == 2 and "'no.such'" in r.stderr

@@ -153,6 +153,18 @@ def test_paused_resumes_on_sigusr1_and_loop_repeats(original):
     assert "paused" in err and "resumed" in err
 
 
+def test_loop_takes_a_value_as_compose_passes_it():
+    import argparse
+
+    from bodycast import replay
+    p = argparse.ArgumentParser()
+    replay.add_arguments(p)
+    assert [p.parse_args(a).loop for a in (["f"], ["f", "--loop"], ["f", "--loop", "false"], ["f", "--loop", "on"])] \
+        == [False, True, False, True]
+    with pytest.raises(SystemExit):
+        p.parse_args(["f", "--loop", "maybe"])
+
+
 def test_rate_scales_the_timing(original):
     path, recs = original
     bus = Bus("viewer")
