@@ -37,12 +37,14 @@ def log(msg: str) -> None:
 
 
 class Project:
-    """One compose project: ``name``, the profiles it runs, the environment it is started with."""
+    """One compose project: ``name``, the profiles it runs (None: the committed .env's), the
+    environment it is started with, the compose tool (``cmd``; default :func:`compose_command`)."""
 
-    def __init__(self, name: str, profiles: list[str], env: dict[str, str]):
+    def __init__(self, name: str, profiles: list[str] | None, env: dict[str, str], cmd: list[str] | None = None):
         self.name, self.profiles = name, profiles
-        self.env = {**os.environ, "COMPOSE_PROFILES": ",".join(profiles), **env}
-        self.cmd = [*compose_command(), "-p", name, "-f", str(ROOT / "docker-compose.yml")]
+        self.env = {k: v for k, v in os.environ.items() if not k.startswith(("COMPOSE_", "BODYCAST_"))}
+        self.env.update({"COMPOSE_PROFILES": ",".join(profiles)} if profiles is not None else {}, **env)
+        self.cmd = [*(cmd or compose_command()), "-p", name]
 
     def run(self, *args, timeout=300, check=True) -> subprocess.CompletedProcess:
         r = subprocess.run([*self.cmd, *args], capture_output=True, text=True, env=self.env, cwd=ROOT,

@@ -5,6 +5,7 @@ file order on one shared pair of hosts. Artefacts (logs of both sides, a frame o
 video, the silhouette plot) go to out/e2e/."""
 from __future__ import annotations
 
+import json
 import re
 import time
 import urllib.request
@@ -41,7 +42,7 @@ def volume_key(project: Project, service: str, name: str) -> str:
 def hosts():
     OUT.mkdir(parents=True, exist_ok=True)
     tap, intruder = keypair(), keypair()
-    sender = Project("bodycast-e2e-sender", ["sender"], {})
+    sender = Project("bodycast-e2e-sender", ["sender", "record"], {})
     receiver = Project("bodycast-e2e-receiver", ["receiver", "tap"], {
         "BODYCAST_HOST_STREAMER": "host.docker.internal", "BODYCAST_TAP_PORT": str(TAP_PORT),
         "BODYCAST_VIEWER_DURATION": str(VIDEO_S), "BODYCAST_VIEWER_CAMERA": "front", "BODYCAST_VIEWER_HUD": "false"})
@@ -103,6 +104,21 @@ def test_sender_builds_and_publishes_the_model(hosts):
         return sent
     wait_for("net.scan at the streamer", published, MODEL_TIMEOUT_S, 2)
     hosts["figures"]["model_s"] = round(time.monotonic() - t0, 1)
+    time.sleep(2)
+    s.run("stop", "record")  # SIGTERM: the file is finished (summary, footer); the session holds a scan
+
+
+def test_the_record_profile_wrote_the_session_into_the_volume(hosts):
+    s = hosts["sender"]
+    names = s.run("run", "--rm", "--no-deps", "--entrypoint", "ls", "record", "/data/recordings").stdout.split()
+    assert len(names) == 1 and re.fullmatch(r"session-\d{8}-\d{6}\.mcap", names[0]), names
+    info = json.loads(s.run("run", "--rm", "--no-deps", "record", "info", f"/data/recordings/{names[0]}", "--json").stdout)
+    assert info["truncated"] is False
+    counts = {t: v["messages"] for t, v in info["topics"].items()}
+    assert counts.get("sensor.depth", 0) > 30 and counts.get("sensor.bodies", 0) > 30, counts
+    (OUT / "recordings").mkdir(exist_ok=True)
+    docker("cp", f"{s.container('record')}:/data/recordings/{names[0]}", str(OUT / "recordings" / "session.mcap"))
+    hosts["figures"]["recorded_MB"] = round((OUT / "recordings" / "session.mcap").stat().st_size / 1e6, 1)
 
 
 def test_receiver_animates_the_body_and_every_service_is_healthy(hosts):
@@ -233,3 +249,45 @@ def test_teardown_leaves_no_container_network_or_volume(hosts):
         p.logs(OUT / f"compose-{p.name.rsplit('-', 1)[1]}.log")
         p.down()
         assert p.leftovers() == [], p.leftovers()
+
+
+def test_the_replay_profile_builds_the_model_from_the_recording(hosts):
+    """A third project (its own volume) replays the recorded session instead of a sensor."""
+    p = Project("bodycast-e2e-replay", ["replay"], {"BODYCAST_REPLAY_FILE": "/data/recordings/session.mcap",
+                                                    "BODYCAST_REPLAY_LOOP": "false"})
+    p.down()
+    try:
+        p.run("up", "--no-start")
+        docker("cp", str(OUT / "recordings"), f"{p.container('segmenter')}:/data/")
+        t0 = time.monotonic()
+        p.up()
+        wait_for("net.scan from the replayed session",
+                 lambda: p.status("streamer").get("published", {}).get("net.scan", {}).get("sent", 0), 240, 2,
+                 on_timeout=lambda: str(p.status("replay")))
+        hosts["figures"]["replay_model_s"] = round(time.monotonic() - t0, 1)
+    finally:
+        p.logs(OUT / "compose-replay.log")
+        p.down()
+    assert p.leftovers() == []
+
+
+def test_a_plain_up_on_one_host_runs_the_whole_pipeline(hosts):
+    """No flags and no COMPOSE_PROFILES: the committed .env's profiles (sender, receiver, web), here
+    with docker-compose 1.29 where it is installed (the two hosts above used the v2 plugin)."""
+    import shutil
+    cmd = ["docker-compose"] if shutil.which("docker-compose") else None
+    p = Project("bodycast-e2e-onehost", None, {}, cmd=cmd)
+    p.down()
+    try:
+        t0 = time.monotonic()
+        p.up()
+        animating(p, timeout_s=MODEL_TIMEOUT_S)
+        hosts["figures"]["one_host_first_pose_s"] = round(time.monotonic() - t0, 1)
+        page = urllib.request.urlopen("http://127.0.0.1:8090/", timeout=10).read().decode()
+        assert "<html" in page.lower()
+        for svc in [*SENDER, "viewer", "viewer-web"]:
+            wait_for(f"{svc} healthy", lambda: p.health(svc) == "healthy", 60)
+    finally:
+        p.logs(OUT / "compose-onehost.log")
+        p.down()
+    assert p.leftovers() == []
