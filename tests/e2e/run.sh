@@ -13,7 +13,7 @@ fi
 bash scripts/setup.sh >/dev/null
 t0=$(date +%s)
 echo "e2e: building the images (docker/build-images.sh)"
-bash docker/build-images.sh core sensor rigger viewer
+bash docker/build-images.sh core sensor rigger viewer device
 t1=$(date +%s)
 echo "e2e: images ready in $((t1 - t0)) s; two hosts up (tests/e2e/test_two_hosts.py)"
 BODYCAST_E2E=1 PYTHONUNBUFFERED=1 .venv/bin/python -m pytest tests/e2e -v -s -p no:cacheprovider --timeout 1800 "$@"

@@ -291,3 +291,29 @@ def test_a_plain_up_on_one_host_runs_the_whole_pipeline(hosts):
         p.logs(OUT / "compose-onehost.log")
         p.down()
     assert p.leftovers() == []
+
+
+def test_the_pose_profile_gives_the_skeleton_from_colour_and_depth(hosts):
+    """#13's compose option: the sensor without its own skeleton, the pose service (device image,
+    numpy < 2, mediapipe) standing in on sensor.bodies: the model is built and skeleton frames flow."""
+    p = Project("bodycast-e2e-pose", ["sender", "pose"], {"BODYCAST_SENSOR_BODIES": "false"})
+    p.down()
+    try:
+        t0 = time.monotonic()
+        p.up()
+
+        def model_and_frames():
+            pub = p.status("streamer").get("published", {})
+            return pub.get("net.scan", {}).get("sent", 0) and pub.get("net.skeleton", {}).get("sent", 0) > 30
+        wait_for("a model and skeleton frames from the pose path", model_and_frames, MODEL_TIMEOUT_S, 2,
+                 on_timeout=lambda: str(p.status("pose", "pose")))
+        hosts["figures"]["pose_path_model_s"] = round(time.monotonic() - t0, 1)
+        st = p.status("pose", "pose")
+        assert st["published"]["sensor.bodies"]["sent"] > 30 and st["bodies"] > 0, st
+        assert p.status("sensor").get("published", {}).get("sensor.bodies") is None  # the sensor sent none
+        for svc in [*SENDER, "pose"]:
+            wait_for(f"{svc} healthy", lambda: p.health(svc) == "healthy", 60)
+    finally:
+        p.logs(OUT / "compose-pose.log")
+        p.down()
+    assert p.leftovers() == []
