@@ -24,6 +24,7 @@ BENCHES = {
     "segmenter": "mask + mesh time per frame",
     "rigger": "time to build the body model from a capture",
     "viewer": "skinning ms per frame and offscreen render fps",
+    "glass": "sensor stamp to the rendered frame that first shows the pose, headless viewer, loopback or --link",
     "web": "skeleton frame at the viewer to the pose applied in a headless browser's web page (WebXR page)",
     "replay": "how closely bodycast replay keeps a recording's timing (send and receive error)",
     "fidelity": "the moving body at the receiver against the ground truth: surface error, silhouette IoU, per part",

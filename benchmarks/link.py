@@ -45,13 +45,21 @@ KEYFRAME_INTERVAL_S = 1.0  # the streamer's default: 30 frames at 30 Hz
 
 def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: float = 0.01, duration_s: float = 14.0,
              cut_s: float = 0.0, cut_at_s: float = 4.0, input_path: str | None = None, receiver_args: tuple = (),
-             texture_px: int = 2048, streamer_env: dict | None = None, scan: bool = True) -> dict:
+             texture_px: int = 2048, streamer_env: dict | None = None, scan: bool = True, hosts=None,
+             receiver=None, until=None) -> dict:
     """Run the scenario (see the module docstring); returns the receiver's report plus the
     rigger's publish, the cut's wall times and the link's mode and counters. ``scan=False``: no
-    rigger (the skeleton stream alone on the link)."""
-    why = can_make_namespaces()
-    if why:
-        raise OSError(f"bench link needs network namespaces: {why}")
+    rigger (the skeleton stream alone on the link). ``hosts``: the two ends (default
+    ``TwoHosts(rate_mbit, delay_ms, loss)``; :class:`benchmarks.netem.OneHost` for loopback).
+    ``receiver(tmp)``: (argv, env) of another receiving process than the probe receiver (the
+    CURVE files are in ``tmp``: ``viewer.key_secret``, ``streamer.key``); the run then ends when
+    ``until()`` is true, the receiver exits or ``duration_s`` + 30 s pass, and the report holds
+    what the probe receiver would have written only if that process wrote ``tmp/recv.json``."""
+    if hosts is None:
+        why = can_make_namespaces()
+        if why:
+            raise OSError(f"bench link needs network namespaces: {why}")
+        hosts = TwoHosts(rate_mbit, delay_ms, loss)
     recording = str(input_path or kinectron_recording())
     tmp = Path(tmp)
     for n in ("streamer", "viewer"):
@@ -60,23 +68,28 @@ def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: f
     allow.mkdir(exist_ok=True)
     (allow / "viewer.key").write_bytes((tmp / "viewer.key").read_bytes())
     from bodycast import paths
-    base = dict(os.environ, PYTHONPATH=str(paths.ROOT), BODYCAST_LOG_LEVEL="info", BODYCAST_PORT_OFFSET="0")
+    base = dict(os.environ, PYTHONPATH=str(paths.ROOT), BODYCAST_LOG_LEVEL="info",
+                BODYCAST_PORT_OFFSET=str(getattr(hosts, "port_offset", 0)))
     if cut_s:
         duration_s = max(duration_s, 3.0 + cut_at_s + cut_s + 6.0)
     cut = {}
-    with TwoHosts(rate_mbit, delay_ms, loss) as net:
+    with hosts as net:
         env_s = dict(base, BODYCAST_STREAMER_CURVE_SECRET=str(tmp / "streamer.key_secret"),
                      BODYCAST_STREAMER_CURVE_ALLOW=str(allow), **(streamer_env or {}))
         env_r = dict(base, BODYCAST_HOST_STREAMER=net.ip_s)
         procs = []
         logs = {n: open(tmp / f"{n}.err", "w") for n in ("streamer", "receiver", "sensor", "rigger")}
         line = ""
+        if receiver is None:
+            argv = ["-m", "benchmarks.probe", "receiver", "--duration-s", str(duration_s), "--out", str(tmp / "recv.json"),
+                    "--curve-secret", str(tmp / "viewer.key_secret"), "--curve-server", str(tmp / "streamer.key"),
+                    *receiver_args]
+        else:
+            argv, extra = receiver(tmp)
+            env_r.update(extra)
         try:
             procs.append(net.spawn(net.s, ["-m", "bodycast.cli", "streamer"], env_s, stderr=logs["streamer"]))
-            recv = net.spawn(net.r, ["-m", "benchmarks.probe", "receiver", "--duration-s", str(duration_s),
-                                     "--out", str(tmp / "recv.json"), "--curve-secret", str(tmp / "viewer.key_secret"),
-                                     "--curve-server", str(tmp / "streamer.key"), *receiver_args], env_r,
-                             stderr=logs["receiver"])
+            recv = net.spawn(net.r, argv, env_r, stderr=logs["receiver"])
             procs.append(recv)
             procs.append(net.spawn(net.s, ["-m", "benchmarks.probe", "sensor", "--input", recording,
                                            "--duration-s", str(duration_s), "--warmup-s", "1.0"], env_s,
@@ -95,13 +108,19 @@ def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: f
                 time.sleep(cut_s)
                 net.cut(False)
                 cut["up_wall_ns"] = time.time_ns()
-            recv.wait(timeout=duration_s + 30)
+            if until is None:
+                recv.wait(timeout=duration_s + 30)
+            else:
+                end = time.monotonic() + duration_s + 30
+                while recv.poll() is None and not until() and time.monotonic() < end:
+                    time.sleep(0.25)
         finally:
             for p in procs:
                 stop(p)
             for f in logs.values():
                 f.close()
-        rep = json.loads((tmp / "recv.json").read_text())
+        out = tmp / "recv.json"
+        rep = json.loads(out.read_text()) if receiver is None or out.exists() else {}
         rep["rigger"] = json.loads(line) if line.strip() else None
         rep["streamer_log"] = (tmp / "streamer.err").read_text()[-3000:]
         rep["link"] = net.mode

@@ -1,5 +1,6 @@
 """Two "hosts" on one machine: network namespaces joined by a shaped point-to-point link
-(:class:`TwoHosts`), and the user-space netem it falls back to on kernels without ``sch_netem``.
+(:class:`TwoHosts`), and the user-space netem it falls back to on kernels without ``sch_netem``;
+:class:`OneHost` is the same pair of ends on loopback, without the link.
 
 :class:`TwoHosts` makes namespaces ``ns_s`` (sender) and ``ns_r`` (receiver) and joins them by a
 veth pair shaped with ``tc netem`` on both ends; on kernels without sch_netem (this machine's
@@ -250,6 +251,35 @@ class TwoHosts:
         everything else running on it; nice -10 stands in for hosts of their own (the link
         emulator itself runs SCHED_FIFO)."""
         return subprocess.Popen(["nice", "-n", "-10", "ip", "netns", "exec", ns, PY, *args], env=env, cwd=_root(), **kw)
+
+
+class OneHost:
+    """Both ends on this host's loopback, no link between them: a stand-in for :class:`TwoHosts`
+    with its interface (``s`` / ``r``, ``ip_s``, ``spawn``, ``mode``), so a benchmark runs the same
+    pipeline with and without the link. ``port_offset``: the pipeline's ``BODYCAST_PORT_OFFSET``
+    (one host: keep it off other systems' ports). No cut."""
+
+    s = r = None
+    ip_s = ip_r = "127.0.0.1"
+    mode = "loopback"
+    emu_stats = None
+
+    def __init__(self, port_offset: int):
+        self.port_offset = port_offset
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+    def cut(self, down: bool) -> None:
+        raise NotImplementedError("one host has no link to cut")
+
+    def spawn(self, ns, args: list, env: dict, **kw) -> subprocess.Popen:
+        """``python ARGS`` here, at the priority :meth:`TwoHosts.spawn` gives (nice -10, as root)."""
+        nice = ["nice", "-n", "-10"] if os.geteuid() == 0 else []
+        return subprocess.Popen([*nice, PY, *args], env=env, cwd=_root(), **kw)
 
 
 def _root() -> str:

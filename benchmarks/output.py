@@ -2,7 +2,7 @@
 
 Each benchmark's ``add_arguments`` calls :func:`add_json_flag` and its ``run`` ends with
 ``return emit(result, args.json)``; latency benchmarks summarise their samples with
-:func:`percentiles`.
+:func:`percentiles`, and several runs' figures with :func:`median`.
 """
 from __future__ import annotations
 
@@ -33,3 +33,10 @@ def percentiles(lat_ms: list[float]) -> dict:
         return {"p50_ms": None, "p99_ms": None, "max_ms": None}
     return {"p50_ms": round(float(np.percentile(a, 50)), 3), "p99_ms": round(float(np.percentile(a, 99)), 3),
             "max_ms": round(float(a.max()), 3)}
+
+
+def median(values: list):
+    """The median of the values that are not None, rounded to 1 us (None when there are none):
+    the headline of several runs."""
+    values = [v for v in values if v is not None]
+    return round(float(np.median(values)), 3) if values else None

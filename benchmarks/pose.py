@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .options import positive_int
 from .output import add_json_flag, emit
 
 DEVICE_PYTHON = Path(__file__).resolve().parents[1] / ".venv-device" / "bin" / "python"
@@ -42,7 +43,8 @@ def add_arguments(p):
     p.add_argument("--session", default="default", choices=("default", "quick", "back_first"),
                    help="synthetic session (default: default)")
     p.add_argument("--frames", type=non_negative_int, default=0, help="use only the first N frames (0 = all)")
-    p.add_argument("--width-px", type=int, default=640, help="colour width for the landmark model (default 640)")
+    p.add_argument("--width-px", type=int, default=480, help="colour width for the landmark model (default 480, the pose service's)")
+    p.add_argument("--threads", type=positive_int, default=1, help="CPU threads of the landmark model (default 1, the pose service's)")
     p.add_argument("--cache-dir", default="", help="where the rendered recording is kept (default ~/.cache/bodycast/bench-pose)")
     p.add_argument("--worker", nargs=2, metavar=("RECORDING", "OUT"), help=argparse.SUPPRESS)
     add_json_flag(p)
@@ -74,7 +76,7 @@ def recording(session: str, cache_dir: str) -> str:
 
 
 # ---------------------------------------------------------------- the worker (device env)
-def work(path: str, out: str, width_px: int, limit: int = 0) -> None:
+def work(path: str, out: str, width_px: int, limit: int = 0, threads: int = 1) -> None:
     """Run the pose pipeline over ``path``; write per-frame results to ``out`` (.npz)."""
     from services.pose.body import PoseTracker
     from services.pose.landmarks import Detector
@@ -82,7 +84,7 @@ def work(path: str, out: str, width_px: int, limit: int = 0) -> None:
     from services.pose.segment import Segmenter
 
     cal: list = []
-    det = Detector(width_px)
+    det = Detector(width_px, threads=threads)
     tracker = seg = None
     rows = {k: [] for k in ("seq", "pos", "rot", "state", "truth_pos", "truth_rot", "ms", "detect_ms", "iou")}
     for f in _frames_raw(path, cal):
@@ -188,26 +190,26 @@ def _mediapipe_here() -> bool:
 
 def run(args) -> int:
     if args.worker:
-        work(args.worker[0], args.worker[1], args.width_px, args.frames)
+        work(args.worker[0], args.worker[1], args.width_px, args.frames, args.threads)
         return 0
     path = recording(args.session, args.cache_dir)
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "pose.npz")
         if _mediapipe_here():
-            work(path, out, args.width_px, args.frames)
+            work(path, out, args.width_px, args.frames, args.threads)
         else:
             if not DEVICE_PYTHON.exists():
                 raise SystemExit(f"bodycast bench pose: needs the device environment {DEVICE_PYTHON.parent.parent} "
                                  "(mediapipe, numpy < 2): run scripts/setup.sh")
             cmd = [str(DEVICE_PYTHON), "-m", "benchmarks.pose", "--worker", path, out, "--width-px", str(args.width_px),
-                   "--frames", str(args.frames or 0)]
+                   "--frames", str(args.frames or 0), "--threads", str(args.threads)]
             res = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
             if res.returncode != 0:
                 tail = " ".join(res.stderr.strip().splitlines()[-3:])
                 raise SystemExit(f"bodycast bench pose: the pose worker failed: {tail}")
         r = dict(np.load(out))
     result = metrics(r, args.session)
-    result["width_px"] = args.width_px
+    result["width_px"], result["threads"] = args.width_px, args.threads
     return emit(result, args.json)
 
 

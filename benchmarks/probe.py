@@ -13,8 +13,8 @@
   animated after it, and per skeleton frame the latency from the sensor's stamp to the decoded
   pose (same clock: one host, or network namespaces of one host), with the per-hop breakdown when
   the streamer sends ``hop_ns`` (``--pose``: the viewer's pose step too). Over bad links its
-  net.skeleton connections reconnect when the link goes silent (:func:`link_hook`) and a gap asks
-  the streamer for a keyframe at once (:func:`request_keyframe`), as a viewer should.
+  net.skeleton connections reconnect when the link goes silent (:func:`bodycast.bus.link_hook`) and a gap asks
+  the streamer for a keyframe at once (:func:`bodycast.bus.request_keyframe`), as a viewer should.
 
 CURVE for the receiver: ``--curve-secret`` (its pair) and ``--curve-server`` (streamer's key).
 """
@@ -32,7 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 import zmq
 
 from bodycast import curve, demo_person, scancodec, skelcodec
-from bodycast.bus import RECEIVER_RCVBUF, Bus, receiver_hook
+from bodycast.bus import RECEIVER_RCVBUF, Bus, link_hook, receiver_hook, request_keyframe
 from bodycast.drops import DropCounter
 from services.sensor.skeleton_file import load_recording
 
@@ -91,31 +91,6 @@ def _hops(hops: dict, m, hop: list, t_loop: int, t_decoded: int) -> None:
                  ("socket_streamer_receiver", m.recv_wall_ns - net), ("receiver_bus_decode", t_loop - m.recv_wall_ns),
                  ("receiver_skelcodec_decode", t_decoded - t_loop)):
         hops[k].append(v / 1e6)
-
-
-def request_keyframe(sub) -> None:
-    """Ask the streamer for a keyframe now: one more subscription message for the topic (libzmq
-    passes duplicates on, relays forward them upstream, and the unchanged subscription filter
-    costs nothing). The streamer sends a keyframe whenever its subscriber count rises."""
-    sub.sock.setsockopt(zmq.SUBSCRIBE, sub.name.encode())
-
-
-def link_hook(inner=None, reconnect_ms: int = 1000):
-    """Bus hook for a subscriber that must notice a dead link: ZMTP heartbeats (a peer silent for
-    ``reconnect_ms`` is dropped), connection attempts given up after half that and retried every
-    100 ms without back-off, so after a cut the connection is back within about half of
-    ``reconnect_ms`` of the link (TCP's own retransmission back-off would take seconds). Then
-    ``inner``."""
-    def hook(sock, kind):
-        if kind == "sub":
-            sock.setsockopt(zmq.HEARTBEAT_IVL, max(1, reconnect_ms // 3))
-            sock.setsockopt(zmq.HEARTBEAT_TIMEOUT, reconnect_ms)
-            sock.setsockopt(zmq.CONNECT_TIMEOUT, max(1, reconnect_ms // 2))
-            sock.setsockopt(zmq.RECONNECT_IVL, 100)
-            sock.setsockopt(zmq.RECONNECT_IVL_MAX, 0)
-        if inner is not None:
-            inner(sock, kind)
-    return hook
 
 
 def _receiver(a) -> int:

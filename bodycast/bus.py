@@ -339,6 +339,31 @@ class Bus:
 RECEIVER_RCVBUF = 16384
 
 
+def request_keyframe(sub) -> None:
+    """Ask the streamer for a keyframe now: one more subscription message for the topic (libzmq
+    passes duplicates on, relays forward them upstream, and the unchanged subscription filter
+    costs nothing). The streamer sends a keyframe whenever its subscriber count rises."""
+    sub.sock.setsockopt(zmq.SUBSCRIBE, sub.name.encode())
+
+
+def link_hook(inner=None, reconnect_ms: int = 1000):
+    """Bus hook for a subscriber that must notice a dead link: ZMTP heartbeats (a peer silent for
+    ``reconnect_ms`` is dropped), connection attempts given up after half that and retried every
+    100 ms without back-off, so after a cut the connection is back within about half of
+    ``reconnect_ms`` of the link (TCP's own retransmission back-off would take seconds). Then
+    ``inner``."""
+    def hook(sock, kind):
+        if kind == "sub":
+            sock.setsockopt(zmq.HEARTBEAT_IVL, max(1, reconnect_ms // 3))
+            sock.setsockopt(zmq.HEARTBEAT_TIMEOUT, reconnect_ms)
+            sock.setsockopt(zmq.CONNECT_TIMEOUT, max(1, reconnect_ms // 2))
+            sock.setsockopt(zmq.RECONNECT_IVL, 100)
+            sock.setsockopt(zmq.RECONNECT_IVL_MAX, 0)
+        if inner is not None:
+            inner(sock, kind)
+    return hook
+
+
 def receiver_hook(inner: SocketHook | None = None, rcvbuf: int = RECEIVER_RCVBUF) -> SocketHook:
     """Bus hook for receivers of net.*: small receive buffers on subscriber sockets, then
     ``inner`` (e.g. :func:`bodycast.curve.client_hook`)."""

@@ -58,6 +58,8 @@ BAD_INPUT = {
     "bench fidelity": ["bench", "fidelity", "--frames", "0"],
     "bench fidelity person": ["bench", "fidelity", "--person", "{mcap}"],
     "bench viewer": ["bench", "viewer", "--size", "12x"],
+    "bench glass": ["bench", "glass", "--frames", "0"],
+    "bench glass size": ["bench", "glass", "--size", "12x"],
     "bench web": ["bench", "web", "--browsers", "0"],
     "bench scan": ["bench", "scan", "--runs", "0"],
     "bench baselines": ["bench", "baselines", "--input", "{skeleton}"],

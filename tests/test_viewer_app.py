@@ -100,6 +100,9 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         last = viewer.state.frame
         assert np.abs(last["position_m"] - sent[-1]["position_m"]).max() < 2e-3
         assert viewer.hud.kbit_s(now) >= 0 and viewer.hud.latency_ms() is not None
+        parts = viewer.hud.parts_ms()  # measured: the bus read -> out of the buffer (no renderer here)
+        assert parts["network"] is not None and parts["buffer"] is not None and parts["render"] is None
+        assert 0 <= viewer.jitter.status()["delay_ms"] <= 20.0  # within the ceiling (jitter_ms)
         # posed vertices follow the frame: same as skinning the decoded frame directly
         v, _ = viewer.posed(4, last)
         ref, _ = Skinner(viewer.state.model).pose(last["position_m"], last["orientation_xyzw"], True)

@@ -13,7 +13,7 @@ from helpers_bus import ROOT
 
 SIZES = [(640, 360), (1280, 720), (1920, 1080)]
 # the widest lines the HUD shows (hud.py), with the bad-messages line
-HUD = ["render 144 fps  (dqs)", "skeleton latency 1234.5 ms + 150 ms buffer", "skeleton 1234.5 kbit/s",
+HUD = ["render 144 fps  (dqs)", "skeleton latency 1234.5 ms network + 150.0 ms buffer + 999.9 ms render", "skeleton 1234.5 kbit/s",
        "frames lost 123456", "scan 4294967295: 123456 vertices, 246912 triangles, 12345 kB", "bad messages 99999"]
 BANNERS = [WAITING_MODEL, WAITING_SKELETON, f"{PAUSED} - last frame 1234.5 s ago"]
 

@@ -159,3 +159,34 @@ def test_a_model_wound_the_other_way_is_not_drawn_inside_out(model):
         imgs.append(r.image().astype(int))
         r.close()
     assert np.abs(imgs[0] - imgs[1]).mean() < 1.0
+
+
+def test_headless_frames_render_each_pose_once_and_log_it(synthetic, model, tmp_path):
+    """``--frame-log``: each new pose is rendered once (``only_changed``) and logged with the
+    times of its parts, in order; a step with nothing new renders nothing."""
+    import json
+
+    from services.viewer.loops import FrameLog
+    src, frames = synthetic
+    r = Renderer((160, 90))
+    viewer = Viewer(r, jitter_ms=0)
+    log = FrameLog(str(tmp_path / "frames.jsonl"), viewer)
+    renders = []
+    render = r.render
+    r.render = lambda: (renders.append(1), render())
+    viewer.handle(_msg("scan.body", model.to_msg()), 0.0)
+    viewer.step(0.0, only_changed=True)  # the model in its bind pose: drawn, but no pose to log
+    n0 = len(renders)
+    for i, (k, f) in enumerate(sorted(frames.items())):
+        t = 1.0 + i / 30
+        viewer.handle(_msg("sensor.bodies", {"bodies": f.bodies}, f.stamp_ns + 1, k), t)
+        viewer.step(t, only_changed=True)
+        viewer.step(t + 0.01, only_changed=True)  # nothing new: nothing drawn
+    assert len(renders) - n0 == len(frames)
+    log.close()
+    recs = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
+    assert [x["seq"] for x in recs] == sorted(frames) and {x["scan_id"] for x in recs} == {model.scan_id}
+    for x in recs:
+        assert x["arrival_s"] <= x["applied_s"] <= x["shown_s"] and x["delay_ms"] == 0.0
+    assert viewer.hud.parts_ms()["render"] > 0 and viewer.hud.parts_ms()["buffer"] == 0.0
+    r.close()

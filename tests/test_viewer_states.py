@@ -1,11 +1,11 @@
-"""Viewer state machine, jitter buffer, HUD figures and room navigation (plain functions)."""
+"""Viewer state machine, HUD figures and room navigation (plain functions); the jitter buffer
+has tests/test_viewer_jitter.py."""
 import math
 
 import numpy as np
 import pytest
 
 from services.viewer.hud import HudStats
-from services.viewer.jitter import JitterBuffer
 from services.viewer.room import Navigator, Room
 from services.viewer.states import LIVE, PAUSED, WAITING_MODEL, WAITING_SKELETON, Rate, ViewerState
 
@@ -103,60 +103,6 @@ def test_bad_messages_counted():
     assert s.bad_total == 3 and s.bad_counts[("net.scan", "bad_payload")] == 2
 
 
-MS = 1_000_000
-
-
-def test_jitter_buffer_plays_at_sensor_timing():
-    jb = JitterBuffer(delay_ms=50)
-    # frames every 33 ms, arriving with 0..20 ms network jitter, out of order once
-    stamps = [1_000 * MS + k * 33 * MS for k in range(10)]
-    arrivals = [s + 5_000 * MS + d * MS for s, d in zip(stamps, [0, 20, 3, 15, 0, 8, 19, 2, 0, 11])]
-    order = [0, 1, 2, 4, 3, 5, 6, 7, 8, 9]
-    for i in order:
-        assert jb.push(stamps[i], i, arrivals[i])
-    off = min(a - s for a, s in zip(arrivals, stamps))
-    played = []
-    t = arrivals[0]
-    while t < arrivals[-1] + 200 * MS:
-        f = jb.pop(t)
-        if f is not None:
-            played.append((f, t))
-        t += MS  # a fast renderer (1 ms ticks)
-    assert [f for f, _ in played] == list(range(10))  # in order, none lost
-    for f, t in played:  # each at its sensor time + offset + 50 ms (to the tick)
-        assert abs(t - (stamps[f] + off + 50 * MS)) <= MS
-    assert sum(jb.dropped.values()) == 0
-
-
-def test_jitter_buffer_drops_late_frames_and_skips_what_a_slow_renderer_missed():
-    jb = JitterBuffer(delay_ms=30)
-    base = 10_000 * MS
-    for k in range(5):
-        jb.push(base + k * 33 * MS, k, base + k * 33 * MS + 2 * MS)
-    # the renderer wakes up late: the newest due frame is shown, the older due ones skipped
-    f = jb.pop(base + 4 * 33 * MS + 40 * MS)
-    assert f == 4 and jb.dropped["skipped"] == 4
-    # a frame older than the one shown arrives now: dropped, not queued
-    assert not jb.push(base + 3 * 33 * MS + MS, "late", base + 200 * MS)
-    assert jb.dropped["late"] == 1 and len(jb) == 0
-    assert not jb.push(base + 4 * 33 * MS, "dup", base + 201 * MS)  # the same stamp again
-    assert jb.dropped["late"] == 2
-
-
-def test_jitter_buffer_survives_a_source_restart():
-    jb = JitterBuffer(delay_ms=0)
-    jb.push(50_000 * MS, "a", 1_000 * MS)
-    assert jb.pop(1_000 * MS) == "a"
-    assert jb.push(100 * MS, "b", 1_100 * MS)  # stamps went back 50 s: a new session
-    assert jb.dropped["restart"] == 0 and jb.pop(1_100 * MS) == "b"
-
-
-def test_jitter_buffer_zero_delay_plays_on_arrival():
-    jb = JitterBuffer(delay_ms=0)
-    assert jb.push(5 * MS, 1, 105 * MS)
-    assert jb.pop(105 * MS) == 1
-
-
 def test_hud_figures():
     h = HudStats()
     for k in range(30):
@@ -169,6 +115,19 @@ def test_hud_figures():
     h.on_scan(7, 14000, 28000, 812_000)
     lines = h.lines(now)
     assert any("scan 7: 14000 vertices" in x for x in lines) and any("frames lost 0" in x for x in lines)
+    assert "skeleton latency 4.0 ms network" in lines[1] and "buffer" not in lines[1]  # nothing applied yet
+
+
+def test_hud_latency_in_measured_parts():
+    h = HudStats()
+    assert h.parts_ms() == {"network": None, "buffer": None, "render": None}
+    assert h.lines(0.0)[1] == "skeleton latency -"
+    for k in range(30):
+        h.on_skeleton(60, 2.0, k / 30)
+        h.on_applied(5.0 + (k % 2))  # arrival -> out of the jitter buffer
+        h.on_shown(14.0)  # applied -> render returned
+    assert h.parts_ms() == {"network": 2.0, "buffer": 5.5, "render": 14.0}
+    assert h.lines(1.0)[1] == "skeleton latency 2.0 ms network + 5.5 ms buffer + 14.0 ms render"
 
 
 def test_navigation_is_bounded_by_the_walls():

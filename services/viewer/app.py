@@ -51,13 +51,15 @@ def default_room() -> Room:
 
 class Viewer:
     def __init__(self, renderer=None, method: str = "dqs", jitter_ms: float = 50.0, pause_after_s: float = 0.5,
-                 swap_s: float = 0.8, hud: bool = True, room: bool = True, camera: "str | CameraPath" = "front"):
+                 swap_s: float = 0.8, hud: bool = True, room: bool = True, camera: "str | CameraPath" = "front",
+                 jitter: JitterBuffer | None = None):
+        """``jitter_ms``: the jitter buffer's ceiling (0: frames at once), unless ``jitter`` gives
+        the buffer itself (main.py makes it from the settings)."""
         self.renderer = renderer
         self.method = method
         self.state = ViewerState(pause_after_s, swap_s)
-        self.jitter = JitterBuffer(jitter_ms)
+        self.jitter = jitter if jitter is not None else JitterBuffer(jitter_ms)
         self.hud = HudStats()
-        self.hud.buffer_ms = jitter_ms
         self.hud.method = method
         self.hud_visible = hud
         self.help_visible = False  # key '?': the controls overlay
@@ -81,15 +83,23 @@ class Viewer:
         self.last_skin_ms = 0.0
         self.show_room = room
         self.web = None  # --web: a services.viewer.web.bridge.WebBridge (main.py sets it)
+        self.on_shown = None  # fn(frame, shown_s, shown_wall_ns) after a render with a new frame (frame_log)
+        self._shown_frame = None  # the frame the last render showed
+        self._render_t = -1e9
+        self._waited_s = 0.0
+        self.read_s = 0.0  # when the loop last read the bus (monotonic s; loops.pump keeps it)
         if renderer is not None:
             if room:
                 renderer.set_room(self.room)
             self._camera()
 
     # ------------------------------------------------------------------ inputs
-    def handle(self, msg, now: float | None = None) -> None:
-        """One bus Message (fields, header, nbytes, recv_wall_ns). Never raises on bad content."""
+    def handle(self, msg, now: float | None = None, waited_s: float = 0.0) -> None:
+        """One bus Message (fields, header, nbytes, recv_wall_ns), read at ``now``; ``waited_s``: it
+        may have arrived this long before (it was waiting when the loop came back from a render).
+        Never raises on bad content."""
         now = time.monotonic() if now is None else now
+        self._waited_s = waited_s
         try:
             fn = {"net.scan": self._net_scan, "scan.body": self._scan_body, "net.skeleton": self._net_skeleton,
                   "sensor.bodies": self._sensor_bodies, "scan.view": self._scan_view}.get(msg.topic)
@@ -145,7 +155,7 @@ class Viewer:
             if d["body_id"] == self.body_id:
                 self.body_id = None
             return
-        self._offer(d["body_id"], d, int(d["stamp_ns"]), now)
+        self._offer(d["body_id"], d, int(d["stamp_ns"]), now, msg.recv_wall_ns)
 
     def _sensor_bodies(self, msg, now):
         self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now)
@@ -156,7 +166,7 @@ class Viewer:
                      "orientation_xyzw": np.asarray(b["orientation_xyzw"], np.float32),
                      "has_orientation": bool(b["has_orientation"]), "tracking_state": b["tracking_state"],
                      "stamp_ns": int(msg.header["stamp_ns"]), "seq": int(msg.header["seq"])}
-            self._offer(frame["body_id"], frame, frame["stamp_ns"], now)
+            self._offer(frame["body_id"], frame, frame["stamp_ns"], now, msg.recv_wall_ns)
 
     def _count_lost(self, body_id, seq: int) -> bool:
         """Frames lost = gaps in the followed body's frame numbers (16-bit wrap) + late drops.
@@ -173,7 +183,7 @@ class Viewer:
         self._last_seq[body_id] = seq
         return False
 
-    def _offer(self, body_id, frame, stamp_ns, now):
+    def _offer(self, body_id, frame, stamp_ns, now, recv_wall_ns=None):
         self._body_seen[body_id] = now
         if self.body_id is not None and self.body_id != body_id:
             last = self._body_seen.get(self.body_id, -1e9)
@@ -188,8 +198,9 @@ class Viewer:
             raise BadInput("degenerate_skeleton", "all joints within 5 cm")
         counted = self._count_lost(body_id, int(frame.get("seq", 0)))
         frame["arrival_s"] = now  # when it reached the viewer (the web page's latency starts here)
+        frame["recv_wall_ns"] = recv_wall_ns  # the same on the wall clock (the bus's receive stamp)
         self.state.on_arrival(now)  # the stream's clock, apart from when the renderer applies it
-        if self.jitter.push(stamp_ns, frame, int(now * 1e9)):
+        if self.jitter.push(stamp_ns, frame, int(now * 1e9), int(self._waited_s * 1e9)):
             if counted:  # it arrived after all, in time to be shown
                 self.hud.lost -= 1
         elif not counted:
@@ -206,6 +217,10 @@ class Viewer:
         """Move the due skeleton frame (if any) from the jitter buffer to the state."""
         f = self.jitter.pop(int(now * 1e9))
         if f is not None:
+            f["applied_s"] = now
+            f["buffer_delay_ms"] = self.jitter.delay_ms  # the playout delay it was due by
+            if f.get("arrival_s") is not None:
+                self.hud.on_applied((now - f["arrival_s"]) * 1e3)
             self.state.on_frame(f, now)
             if self.state.model is not None and not getattr(self, "_first_pose_logged", True):
                 self._first_pose_logged = True  # the moment users see the person move
@@ -224,20 +239,37 @@ class Viewer:
             M = sk.matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")))
         return sk.skin(M)
 
-    def step(self, now: float | None = None, render: bool = True) -> str:
+    def step(self, now: float | None = None, render: bool = True, only_changed: bool = False) -> str:
         """Apply the due frame, update the scene (skinning, swap fade, texts, camera) and render.
+        ``only_changed``: skip all of it unless a new frame was applied, models are cross-fading
+        or 0.25 s passed since the last render (headless loops that render each pose once).
         Returns the state name."""
         now = time.monotonic() if now is None else now
-        self.apply_due(now)
+        applied = self.apply_due(now)
         st = self.state
         if self.web is not None:  # --web: the page gets the frame before the desktop view renders it
             self.web.sync(self, now)
         if self.renderer is not None:
+            if only_changed and not (applied or st.old_model is not None or now - self._render_t >= 0.25):
+                return st.state(now)
             self._update_scene(now)
             if render:
                 self.renderer.render()
-                self.hud.on_render(time.monotonic())
+                self._rendered(time.monotonic())
         return st.state(now)
+
+    def _rendered(self, t: float) -> None:
+        """A render returned at ``t`` (monotonic s): the fps, and for a new frame its render part."""
+        self._render_t = t
+        self.hud.on_render(t)
+        f = self.state.frame
+        if f is None or f is self._shown_frame or self.state.model is None:
+            return
+        self._shown_frame = f
+        if f.get("applied_s") is not None:
+            self.hud.on_shown((t - f["applied_s"]) * 1e3)
+        if self.on_shown is not None:
+            self.on_shown(f, t, time.time_ns())
 
     def _update_scene(self, now: float) -> None:
         r = self.renderer

@@ -4,9 +4,11 @@
 gives the text the renderer draws (toggle with ``h``).
 
 * render fps: frames drawn in the last second;
-* skeleton latency: receive time minus the frame's header ``stamp_ns`` (sensor capture, wall
-  clock; needs synchronised clocks across hosts), median of the last 30 frames; the jitter
-  buffer's delay is added on screen as "+ buffer";
+* skeleton latency, in measured parts (each the median of the last 30 frames, ms):
+  ``network``: receive time minus the frame's header ``stamp_ns`` (sensor capture, wall clock;
+  needs synchronised clocks across hosts), every skeleton message; ``buffer``: arrival to applied
+  (the jitter buffer's wait, monotonic clock), frames applied; ``render``: applied to the render
+  call's return (skinning and drawing), frames rendered. Their sum is sensor to screen;
 * skeleton kbit/s: serialized bytes of skeleton messages received in the last second;
 * frames lost: transport sequence gaps + frames the decoder could not use (gap until keyframe) +
   frames dropped late by the jitter buffer;
@@ -24,10 +26,11 @@ class HudStats:
         self.window_s = window_s
         self._render: deque = deque()
         self._skel: deque = deque()  # (mono, nbytes)
-        self._lat: deque = deque(maxlen=30)
+        self._lat: deque = deque(maxlen=30)  # network part, ms
+        self._buffer: deque = deque(maxlen=30)  # arrival -> applied, ms
+        self._shown: deque = deque(maxlen=30)  # applied -> rendered, ms
         self.lost = 0
         self.scan_line = "scan: none"
-        self.buffer_ms = 0.0
         self.method = ""
 
     def on_render(self, now: float) -> None:
@@ -40,6 +43,14 @@ class HudStats:
         if latency_ms is not None and np.isfinite(latency_ms):
             self._lat.append(float(latency_ms))
         self._trim(now)
+
+    def on_applied(self, buffer_ms: float) -> None:
+        """A frame left the jitter buffer ``buffer_ms`` after it arrived."""
+        self._buffer.append(float(buffer_ms))
+
+    def on_shown(self, render_ms: float) -> None:
+        """A render with a new frame returned ``render_ms`` after the frame was applied."""
+        self._shown.append(float(render_ms))
 
     def _trim(self, now):
         while self._skel and self._skel[0][0] < now - self.window_s:
@@ -57,13 +68,18 @@ class HudStats:
         return sum(n for _, n in self._skel) * 8 / 1000 / self.window_s
 
     def latency_ms(self) -> float | None:
+        """The network part (ms; None before a frame)."""
         return float(np.median(self._lat)) if self._lat else None
 
+    def parts_ms(self) -> dict:
+        """{network, buffer, render}: medians of the last 30 (ms, None where none yet)."""
+        return {k: (round(float(np.median(d)), 2) if d else None)
+                for k, d in (("network", self._lat), ("buffer", self._buffer), ("render", self._shown))}
+
     def lines(self, now: float) -> list[str]:
-        lat = self.latency_ms()
-        lat_s = "-" if lat is None else f"{lat:.1f} ms"
-        if lat is not None and self.buffer_ms:
-            lat_s += f" + {self.buffer_ms:.0f} ms buffer"
+        parts = self.parts_ms()
+        lat_s = "-" if parts["network"] is None else " + ".join(
+            f"{v:.1f} ms {k}" for k, v in parts.items() if v is not None)
         return [f"render {self.fps(now):.0f} fps" + (f"  ({self.method})" if self.method else ""),
                 f"skeleton latency {lat_s}", f"skeleton {self.kbit_s(now):.1f} kbit/s",
                 f"frames lost {self.lost}", self.scan_line]

@@ -1,6 +1,6 @@
-"""The viewer's loops: headless screenshot, headless video, interactive window, web page only
-(``main.py`` picks one). Each pumps the bus into :class:`~services.viewer.app.Viewer` and steps it; times
-are ``time.monotonic()`` seconds.
+"""The viewer's loops: headless screenshot, headless video, headless frames (``--frame-log``),
+interactive window, web page only (``main.py`` picks one). Each pumps the bus into
+:class:`~services.viewer.app.Viewer` and steps it; times are ``time.monotonic()`` seconds.
 """
 from __future__ import annotations
 
@@ -9,11 +9,18 @@ import time
 
 
 def pump(rt, viewer, timeout_ms: float) -> float:
-    """Wait up to ``timeout_ms`` for messages, hand them to the viewer; returns the time they were read."""
-    msgs = rt.bus.poll(max(0.0, timeout_ms))
-    now = time.monotonic()
+    """Hand the viewer the messages waiting, or else wait up to ``timeout_ms`` for some; returns
+    the time they were read. Messages already waiting came while the loop was away (rendering):
+    they are handed over as having waited up to that long (the jitter buffer leaves their times
+    out of its estimate); ones the wait returns with are read as they arrive."""
+    t_in = time.monotonic()
+    msgs = rt.bus.poll(0)
+    waited = t_in - viewer.read_s if msgs and viewer.read_s else 0.0
+    if not msgs and timeout_ms > 0:
+        msgs = rt.bus.poll(timeout_ms)
+    now = viewer.read_s = time.monotonic()
     for m in msgs:
-        viewer.handle(m, now)
+        viewer.handle(m, now, waited)
     return now
 
 
@@ -101,6 +108,12 @@ def interactive(rt, viewer, cfg) -> int:
     return 0
 
 
+def until_due_ms(viewer, most_ms: float = 20.0) -> float:
+    """How long to wait for messages: until the next buffered frame is due, at most ``most_ms``."""
+    due = viewer.jitter.next_due_ns()
+    return most_ms if due is None else min(most_ms, max(0.0, (due - time.monotonic_ns()) / 1e6))
+
+
 def serve(rt, viewer) -> int:
     """``--web`` alone: no window and no renderer (the page draws); pump the bus and step the
     viewer (jitter buffer, state, the web bridge) until SIGTERM / SIGINT, waking when the next
@@ -108,8 +121,48 @@ def serve(rt, viewer) -> int:
     import gc
     gc.freeze()  # start-up objects out of the collector's way: shorter pauses per frame (as the probes do)
     while rt.running:
-        due = viewer.jitter.next_due_ns()
-        wait_ms = 20.0 if due is None else min(20.0, max(0.0, (due - time.monotonic_ns()) / 1e6))
-        now = pump(rt, viewer, wait_ms)
+        now = pump(rt, viewer, until_due_ms(viewer))
         viewer.step(now, render=False)
     return 0
+
+
+def frames(rt, viewer) -> int:
+    """``--frame-log`` alone: headless, each pose rendered once as soon as the jitter buffer lets
+    it go (and the view every 0.25 s meanwhile), until SIGTERM / SIGINT (bench glass)."""
+    import gc
+    gc.freeze()
+    while rt.running:
+        now = pump(rt, viewer, until_due_ms(viewer))
+        viewer.step(now, only_changed=True)
+    return 0
+
+
+class FrameLog:
+    """``--frame-log FILE``: one JSON line per render that showed a new pose: its ``seq`` and
+    sensor ``stamp_ns`` (wall clock), ``recv_wall_ns`` (the bus read it, wall clock),
+    ``arrival_s`` / ``applied_s`` / ``shown_s`` (read, out of the jitter buffer, render returned;
+    monotonic s), ``shown_wall_ns`` (render returned, wall clock), ``delay_ms`` (the buffer's
+    playout delay it was due by), ``scan_id``, and the buffer's ``jitter_ms`` estimate and
+    ``unsure`` count then. Flushed twice a second and on close."""
+
+    def __init__(self, path: str, viewer):
+        self.f = open(path, "w")
+        self.viewer = viewer
+        self._flushed = time.monotonic()
+        viewer.on_shown = self.write
+
+    def write(self, frame: dict, shown_s: float, shown_wall_ns: int) -> None:
+        import json
+        jb = self.viewer.jitter
+        rec = {"seq": int(frame.get("seq", -1)), "stamp_ns": int(frame["stamp_ns"]),
+               "recv_wall_ns": frame.get("recv_wall_ns"), "arrival_s": frame.get("arrival_s"),
+               "applied_s": frame.get("applied_s"), "shown_s": shown_s, "shown_wall_ns": shown_wall_ns,
+               "delay_ms": frame.get("buffer_delay_ms"), "scan_id": self.viewer.state.scan_id,
+               "jitter_ms": round(jb.jitter_ns / 1e6, 3), "unsure": jb.unsure}
+        self.f.write(json.dumps(rec) + "\n")
+        if shown_s - self._flushed >= 0.5:
+            self.f.flush()
+            self._flushed = shown_s
+
+    def close(self) -> None:
+        self.f.close()

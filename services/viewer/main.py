@@ -44,10 +44,12 @@ def _run(cfg, web) -> int:
     from . import camera_path, loops
     from .animate import single_thread_blas
     from .app import LOCAL_TOPICS, NET_TOPICS, Viewer
+    from .jitter import JitterBuffer
 
     single_thread_blas()  # tiny per-frame products: BLAS threads only cost (see animate.py)
     size = parse_size(cfg.size)
-    headless = bool(cfg.output or cfg.screenshot)
+    jitter = JitterBuffer(cfg.jitter_ms, cfg.jitter_floor_ms, cfg.jitter_percentile, cfg.jitter_margin_ms)
+    headless = bool(cfg.output or cfg.screenshot or cfg.frame_log)
     web_only = web is not None and not headless  # the page renders: no window, no offscreen renderer
     if web_only:
         renderer = None
@@ -56,16 +58,18 @@ def _run(cfg, web) -> int:
         renderer = Renderer(size, off_screen=headless, compare=cfg.compare, hud=cfg.hud)
     video = bool(cfg.output) and not cfg.screenshot  # (a screenshot wins when both are given)
     camera = camera_path.resolve(cfg.camera, headless_video=video)
-    viewer = Viewer(renderer, method=cfg.skinning, jitter_ms=cfg.jitter_ms, pause_after_s=cfg.pause_after_s,
-                    swap_s=cfg.swap_s, hud=cfg.hud,
-                    camera=camera_path.for_video(camera, cfg.duration) if video else camera_path.CameraPath(camera))
+    viewer = Viewer(renderer, method=cfg.skinning, pause_after_s=cfg.pause_after_s, swap_s=cfg.swap_s, hud=cfg.hud,
+                    camera=camera_path.for_video(camera, cfg.duration) if video else camera_path.CameraPath(camera),
+                    jitter=jitter)
+    frame_log = loops.FrameLog(cfg.frame_log, viewer) if cfg.frame_log else None
 
     def status():
         now = time.monotonic()
         # the stream (state, stream_fps, stream_age_s) apart from the render loop (poses_per_s, render_fps)
         return {**viewer.state.health(now), "scan_id": viewer.state.scan_id, "render_fps": viewer.hud.fps(now),
                 "bad_messages": {f"{t}:{r}": n for (t, r), n in viewer.state.bad_counts.items()},
-                "jitter_dropped": dict(viewer.jitter.dropped), "skinning": viewer.method, **viewer.view_status(),
+                "jitter_dropped": dict(viewer.jitter.dropped), "jitter": viewer.jitter.status(),
+                "latency_ms": viewer.hud.parts_ms(), "skinning": viewer.method, **viewer.view_status(),
                 **({"web": web.stats()} if web is not None else {})}
 
     import zmq
@@ -101,8 +105,12 @@ def _run(cfg, web) -> int:
             return loops.record(rt, viewer, cfg, size)
         if web_only:
             return loops.serve(rt, viewer)
+        if cfg.frame_log:
+            return loops.frames(rt, viewer)
         return loops.interactive(rt, viewer, cfg)
     finally:
+        if frame_log is not None:
+            frame_log.close()
         if renderer is not None:
             renderer.close()
         rt.close()
