@@ -64,6 +64,8 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         rx.subscribe("net.scan")
         rx.subscribe("net.skeleton", two_paths=True)
         viewer = Viewer(None, jitter_ms=20)
+        asked = []
+        viewer.request_keyframe = lambda: asked.append(time.monotonic())
         wait_subscribers(tx, pscan)
         wait_subscribers(tx, pskel, 2)  # both TCP paths
         assert viewer.state.state(time.monotonic()) == WAITING_MODEL
@@ -93,6 +95,8 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         now = time.monotonic()
         assert viewer.state.frames_applied >= 30  # ~40 (a slow poll may skip a few, never reorder)
         assert viewer.state.bad_counts[("net.skeleton", "bad_crc")] == 1
+        # the gap at 25..27: the deltas 28, 29 asked for a keyframe, once (at most every 0.5 s)
+        assert len(asked) == viewer.keyframe_requests == 1
         # frames 25..29 are never shown and counted lost; on a loaded machine a few more may be (late
         # past the jitter buffer, or passed over by a slow poll), but never more than were not applied
         assert 5 <= viewer.hud.lost <= 40 - viewer.state.frames_applied

@@ -37,6 +37,7 @@ log = logging.getLogger("bodycast.viewer")
 
 NET_TOPICS = ("net.scan", "net.skeleton")
 LOCAL_TOPICS = ("scan.body", "sensor.bodies")
+KEYFRAME_ASK_S = 0.5  # s between keyframe requests while the decoder waits for one
 
 
 class BadInput(ReasonError):
@@ -73,6 +74,10 @@ class Viewer:
         self._body_seen: dict = {}
         self._last_seq: dict = {}
         self.bus_drops = lambda: 0  # invalid messages the bus dropped before they reached us (main sets it)
+        # asks the streamer for a keyframe (main sets it: bodycast.bus.request_keyframe on net.skeleton)
+        self.request_keyframe = None
+        self.keyframe_requests = 0
+        self._keyframe_asked = -1e9
         self._hud_t = -1e9
         self._hud_lines = None
         self.room = default_room()
@@ -150,12 +155,21 @@ class Viewer:
         finally:
             self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now)
         if d is None:  # a delta frame after a gap: waits for the next keyframe (counted by seq below)
+            self._ask_keyframe(now)
             return
         if d.get("gone"):
             if d["body_id"] == self.body_id:
                 self.body_id = None
             return
         self._offer(d["body_id"], d, int(d["stamp_ns"]), now, msg.recv_wall_ns)
+
+    def _ask_keyframe(self, now: float) -> None:
+        """After a gap, ask for a keyframe at once instead of waiting up to a keyframe interval; at
+        most every KEYFRAME_ASK_S (monotonic s), since every delta until it comes lands here."""
+        if self.request_keyframe is not None and now - self._keyframe_asked >= KEYFRAME_ASK_S:
+            self._keyframe_asked = now
+            self.keyframe_requests += 1
+            self.request_keyframe()
 
     def _sensor_bodies(self, msg, now):
         self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now)

@@ -69,20 +69,23 @@ def _run(cfg, web) -> int:
         return {**viewer.state.health(now), "scan_id": viewer.state.scan_id, "render_fps": viewer.hud.fps(now),
                 "bad_messages": {f"{t}:{r}": n for (t, r), n in viewer.state.bad_counts.items()},
                 "jitter_dropped": dict(viewer.jitter.dropped), "jitter": viewer.jitter.status(),
+                "keyframe_requests": viewer.keyframe_requests,
                 "latency_ms": viewer.hud.parts_ms(), "skinning": viewer.method, **viewer.view_status(),
                 **({"web": web.stats()} if web is not None else {})}
 
     import zmq
 
     from bodycast import curve
-    from bodycast.bus import receiver_hook
+    from bodycast.bus import link_hook, receiver_hook, request_keyframe
     curve_hook, _ = curve.from_config(cfg, zmq.Context.instance(), "viewer", "client")
+    link = link_hook(curve_hook, cfg.reconnect_ms) if cfg.reconnect_ms > 0 else curve_hook
     net = cfg.input == "net"
-    rt = Runtime("viewer", cfg, hook=receiver_hook(curve_hook) if net else curve_hook, status=status)
+    rt = Runtime("viewer", cfg, hook=receiver_hook(link) if net else curve_hook, status=status)
     topics = NET_TOPICS if net else LOCAL_TOPICS
     if net:
         rt.bus.subscribe("net.scan")
         rt.bus.subscribe("net.skeleton", two_paths=cfg.skeleton_two_paths)  # the bus drops 2nd copies
+        viewer.request_keyframe = lambda: request_keyframe(rt.bus.subs["net.skeleton"])
     else:
         for t in topics:
             rt.bus.subscribe(t)

@@ -38,6 +38,8 @@ SETTINGS = [
         Setting("pause_after_s", 0.5, "no skeleton frame for this long: 'stream paused', last pose held", float),
         Setting("swap_s", 0.8, "cross-fade time when a new scan id arrives", float),
         Setting("gamepad", "auto", "joystick: auto (first /dev/input/js*), a device path, or off"),
+        Setting("reconnect_ms", 1000, "net.* connections: a streamer silent this long is dropped and reconnected "
+                "(ZMTP heartbeats; retries every 100 ms), ms; 0 = libzmq's defaults (TCP back-off: seconds)", int),
         Setting("skeleton_two_paths", True, "connect net.skeleton over both TCP paths the streamer binds (first copy wins)", bool),
         *client_settings("this viewer"),
         Setting("web", 0, "serve the WebXR page and its pose WebSocket on this TCP port (0 = off); without --output "
