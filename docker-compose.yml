@@ -221,7 +221,7 @@ services:
     depends_on: [sensor]
     environment:
       <<: *env
-      BODYCAST_POSE_WIDTH_PX: ${BODYCAST_POSE_WIDTH_PX:-640}
+      BODYCAST_POSE_WIDTH_PX: ${BODYCAST_POSE_WIDTH_PX:-480}
     command: ["pose"]
     healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_POSE=127.0.0.1", "bodycast", "health", "pose"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 

@@ -141,23 +141,33 @@ def torso_frame(P: np.ndarray) -> np.ndarray:
     return np.stack([left, up, fwd], -1)
 
 
+def rule_matrices(rules: list[tuple]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Expanded rules -> (M (25, 33) landmark weights: ``(1 - alpha) mean(A) + alpha mean(B)``,
+    O (25, 3) offsets in the torso frame, U (25, 33) bool: the landmarks each joint uses)."""
+    M = np.zeros((N_JOINTS, L.N_LANDMARKS))
+    O = np.zeros((N_JOINTS, 3))
+    U = np.zeros((N_JOINTS, L.N_LANDMARKS), bool)
+    for j, (a, b, alpha, off) in enumerate(rules):
+        np.add.at(M[j], list(a), (1.0 - alpha) / len(a))
+        np.add.at(M[j], list(b), alpha / len(b))
+        O[j] = off
+        U[j, list(set(a) | set(b))] = True
+    return M, O, U
+
+
+_MATRICES = rule_matrices(_EXPANDED)
+
+
 def kinect_joints(P: np.ndarray, rules: list[tuple] | None = None) -> np.ndarray:
     """(33, 3) complete landmarks -> (25, 3) float64 Kinect joints (metres, same space)."""
-    rules = _EXPANDED if rules is None else rules
-    F = torso_frame(P)
-    out = np.empty((N_JOINTS, 3))
-    for j, (a, b, alpha, off) in enumerate(rules):
-        A = P[list(a)].mean(0)
-        B = P[list(b)].mean(0)
-        out[j] = A + alpha * (B - A) + F @ off
-    return out
+    M, O, _ = _MATRICES if rules is None else rule_matrices(rules)
+    P = np.asarray(P, np.float64)
+    return M @ P + O @ torso_frame(P).T
 
 
 def joint_states(measured: np.ndarray, present: np.ndarray, rules: list[tuple] | None = None) -> np.ndarray:
     """(33,) measured / present flags -> (25,) uint8 Kinect tracking states."""
-    rules = _EXPANDED if rules is None else rules
-    st = np.empty(N_JOINTS, np.uint8)
-    for j, (a, b, _, _) in enumerate(rules):
-        used = list(set(a) | set(b))
-        st[j] = (TRACKED if measured[used].all() else INFERRED if present[used].all() else NOT_TRACKED)
-    return st
+    U = (_MATRICES if rules is None else rule_matrices(rules))[2]
+    tracked = ~(U & ~np.asarray(measured, bool)).any(1)
+    inferred = ~(U & ~np.asarray(present, bool)).any(1)
+    return np.where(tracked, TRACKED, np.where(inferred, INFERRED, NOT_TRACKED)).astype(np.uint8)

@@ -45,16 +45,26 @@ class Landmarks:
 class Detector:
     """MediaPipe Pose in video mode (tracks the person between frames; a lost person is searched
     for again by its detector). ``width_px``: the colour image is scaled to this width before
-    detection (0 = as it is): the model itself runs at 256x256, a 1920x1080 image mostly costs
-    its conversion. ``min_confidence``: detection and tracking confidence (0..1)."""
+    detection (0 = as it is): the model itself runs at 256x256 whatever the image, so a smaller
+    image only costs less to decode and convert. ``min_confidence``: detection and tracking
+    confidence (0..1). ``threads``: CPU threads of the models' TFLite XNNPACK delegate
+    (mediapipe's own default on Linux is 1)."""
 
-    def __init__(self, width_px: int = 960, min_confidence: float = 0.5):
+    def __init__(self, width_px: int = 480, min_confidence: float = 0.5, threads: int = 1):
         import mediapipe as mp  # device environment only (numpy < 2)
+        from mediapipe.calculators.tensor import inference_calculator_pb2
+
+        class Pose(mp.solutions.pose.Pose):
+            def _modify_calculator_options(self, config, params):  # the graph, before it starts
+                for node in config.node:
+                    if node.calculator.startswith("InferenceCalculator"):
+                        ext = inference_calculator_pb2.InferenceCalculatorOptions.ext
+                        node.options.Extensions[ext].delegate.xnnpack.num_threads = max(1, int(threads))
+                super()._modify_calculator_options(config, params)
 
         self.width_px = int(width_px)
-        self._pose = mp.solutions.pose.Pose(static_image_mode=False, model_complexity=1, smooth_landmarks=True,
-                                            min_detection_confidence=min_confidence,
-                                            min_tracking_confidence=min_confidence)
+        self._pose = Pose(static_image_mode=False, model_complexity=1, smooth_landmarks=True,
+                          min_detection_confidence=min_confidence, min_tracking_confidence=min_confidence)
 
     def detect(self, bgr: np.ndarray, size: tuple[int, int] | None = None) -> Landmarks | None:
         """(H, W, 3) uint8 BGR mirrored colour image -> the person's Landmarks, or None.

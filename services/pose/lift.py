@@ -95,10 +95,15 @@ def lift(cal: Calibration, depth_mm: np.ndarray, uv_color: np.ndarray, z_guess_m
     o_d = -(t @ R)  # the colour camera's centre in depth space: -R^T t
     zc = np.broadcast_to(np.asarray(z_guess_m, np.float64), (len(d_c),)).copy()
     zs = np.full(len(d_c), np.nan)
+    centre = np.full((len(d_c), 2), np.nan)
     for _ in range(max(1, iterations)):
         p = o_d + d_d * zc[:, None]
         uv_d = project(cal.depth, p)
-        zs = front_surface(sample_patches(depth_mm, uv_d, radius_px))
+        # a patch whose centre pixel did not move reads the same samples: only the moved ones again
+        c = np.rint(uv_d)
+        moved = ~(c == centre).all(1)
+        centre = c
+        zs[moved] = front_surface(sample_patches(depth_mm, uv_d[moved], radius_px))
         good = np.isfinite(zs) & (np.abs(d_d[:, 2]) > 1e-9)
         zc = np.where(good, (zs - o_d[2]) / np.where(good, d_d[:, 2], 1.0), zc)
     ok = np.isfinite(zs)

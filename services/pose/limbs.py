@@ -16,8 +16,6 @@ typical adult length).
 """
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 
 from . import landmarks as L
@@ -35,27 +33,43 @@ BONES = (
 )
 
 
+_PARENT = np.array([a for a, _, _ in BONES])
+_CHILD = np.array([b for _, b, _ in BONES])
+_TYPICAL = np.array([t for _, _, t in BONES])
+
+
 class BoneLengths:
-    """Running median (last ``window`` good measurements) of each bone's length, metres."""
+    """Running median (last ``window`` good measurements) of each bone's length, metres: a ring
+    buffer per bone; the medians are recomputed only for the bones a frame measured."""
 
     def __init__(self, window: int = 90, min_count: int = 5):
-        self.hist = [deque(maxlen=window) for _ in BONES]
-        self.min_count = int(min_count)
+        self.window, self.min_count = int(window), int(min_count)
+        self.buf = np.zeros((len(BONES), self.window))
+        self.count = np.zeros(len(BONES), np.int64)  # measurements so far (ring position: count % window)
+        self._median = np.full(len(BONES), np.nan)
 
     def expected(self) -> np.ndarray:
         """(len(BONES),) metres: the running median, NaN before ``min_count`` measurements."""
-        return np.array([np.median(h) if len(h) >= self.min_count else np.nan for h in self.hist])
+        return self._median.copy()
 
     def update(self, points: np.ndarray, good: np.ndarray) -> None:
         """Record the lengths of bones whose two landmarks are ``good`` (visible, with depth,
         as lifted: before any fix)."""
-        exp = self.expected()
-        for k, (a, b, typical) in enumerate(BONES):
-            if good[a] and good[b]:
-                d = float(np.linalg.norm(points[b] - points[a]))
-                ref = exp[k] if np.isfinite(exp[k]) else typical
-                if 0.5 * ref < d < 1.6 * ref:  # a wild value never enters the median
-                    self.hist[k].append(d)
+        good = np.asarray(good, bool)
+        d = np.linalg.norm(points[_CHILD] - points[_PARENT], axis=1)
+        ref = np.where(np.isfinite(self._median), self._median, _TYPICAL)
+        # a wild value never enters the median
+        k = np.flatnonzero(good[_PARENT] & good[_CHILD] & (0.5 * ref < d) & (d < 1.6 * ref))
+        if not k.size:
+            return
+        self.buf[k, self.count[k] % self.window] = d[k]
+        self.count[k] += 1
+        ready = k[self.count[k] >= self.min_count]
+        full = ready[self.count[ready] >= self.window]
+        if full.size:
+            self._median[full] = np.median(self.buf[full], axis=1)
+        for b in ready[self.count[ready] < self.window]:  # still filling: the first count slots
+            self._median[b] = np.median(self.buf[b, :self.count[b]])
 
 
 def _on_ray(o, d, c, length, dz_want):

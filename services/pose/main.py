@@ -31,8 +31,11 @@ from .body import TrackerSettings
 SETTINGS = [
     *COMMON,
     *scoped("pose", [
-        Setting("width_px", 640, "colour is scaled to this width before landmark detection (0 = full size)", int),
+        Setting("width_px", 480, "colour is scaled to this width before landmark detection (0 = full size; "
+                "the model itself sees 256x256)", int),
         Setting("min_confidence", 0.5, "the landmark model's detection / tracking confidence, 0-1", float),
+        Setting("threads", 1, "CPU threads of the landmark model (2: faster while another core is free, "
+                "stalls of up to a second while it is busy)", int),
         *settings_from(TrackerSettings, {
             "min_visibility": "landmarks the model sees with less confidence than this are inferred",
             "min_cutoff_hz": "One Euro filter: cut-off frequency while still, Hz (lower = less jitter, more lag)",
@@ -85,7 +88,7 @@ def run(args) -> int:
         for t in ("sensor.color", "sensor.depth"):  # newest wins: a backlog would only add latency
             bus.subscribe(t, latest_only=True)
         bus.subscribe("sensor.calibration")
-        detector = Detector(cfg.width_px, cfg.min_confidence)
+        detector = Detector(cfg.width_px, cfg.min_confidence, cfg.threads)
         settings = fill(TrackerSettings, cfg)
         pairs = ColorDepth()
         cal: Calibration | None = None
