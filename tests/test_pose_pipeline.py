@@ -22,7 +22,7 @@ DEVICE_PY = ROOT / ".venv-device" / "bin" / "python"
 pytestmark = pytest.mark.skipif(not DEVICE_PY.exists(), reason=f"{DEVICE_PY} missing (bodycast pose needs mediapipe there): "
                                                                 "run scripts/setup.sh")
 SENDER = ["streamer", "rigger", "segmenter", "pose"]  # receivers of each topic before its publisher
-SCAN_TIMEOUT_S = 75  # first pass rendered live, the model locks on, two stances held, the model built
+SCAN_TIMEOUT_S = 180  # first pass rendered live, the model locks on, two stances held, the model built
 
 
 def _tail(log: Path) -> str:
@@ -49,7 +49,7 @@ def test_a_scan_and_animated_skeleton_frames_from_colour_and_depth_alone(tmp_pat
         rx.subscribe("net.scan")
         rx.subscribe("net.skeleton")
         procs["sensor"] = hs.spawn_service(["bodycast.cli", "sensor", "--source", "synthetic", "--no-bodies", "--session",
-                                            "quick", "--color-jpeg", "--loop"], env, tmp_path / "sensor.err")
+                                            "default", "--color-jpeg", "--loop"], env, tmp_path / "sensor.err")
         end = time.monotonic() + SCAN_TIMEOUT_S
         after_scan = 0
         while time.monotonic() < end and not (scans and after_scan >= 60) and not dead:
