@@ -42,7 +42,7 @@ import numpy as np
 from .link import loss_fraction, run_link
 from .netem import OneHost
 from .options import positive_float, positive_int, skeleton_file
-from .output import add_json_flag, emit, median, percentiles
+from .output import add_json_flag, emit, median, medians, percentiles
 from .ports import free_offset
 
 TARGET_LOOPBACK_P99_MS = 1000.0 / 30  # one frame at 30 Hz
@@ -126,11 +126,8 @@ def measure(link: bool = False, frames: int = 300, runs: int = 1, size: str = "1
               file=sys.stderr)
         each.append(measure_once(link, frames, size, warmup_s, rate_mbit, delay_ms, loss, input_path))
     keys = ("p50_ms", "p99_ms", "max_ms")
-    out = {"frames": sum(r["frames"] for r in each), "runs": runs, **{k: median([r[k] for r in each]) for k in keys},
-           "parts": {p: {k: median([r["parts"][p][k] for r in each]) for k in keys} for p in ("network", "buffer", "render")},
-           "delay_ms": {k: median([r["delay_ms"][k] for r in each]) for k in ("p50_ms", "max_ms")},
-           "jitter_ms": median([r["jitter_ms"] for r in each]),
-           "unsure_arrivals": median([r["unsure_arrivals"] for r in each]),
+    out = {"frames": sum(r["frames"] for r in each), "runs": runs,
+           **medians(each, (*keys, "parts", "delay_ms", "jitter_ms", "unsure_arrivals")),
            "poses_not_shown": sum(r["poses_not_shown"] for r in each), "link": each[0]["link"], "size": size}
     target = TARGET_LINK_EXTRA_MS + delay_ms if link else TARGET_LOOPBACK_P99_MS
     out["target_p99_ms"] = round(target, 1)

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 from .options import kinectron_recording, positive_int, skeleton_file
-from .output import add_json_flag, emit, median, percentiles
+from .output import add_json_flag, emit, medians, percentiles
 from .probe import HOPS
 from .processes import loopback_env, spawn, stop
 
@@ -84,13 +84,9 @@ def measure(frames: int = 300, input_path: str | None = None, offset: int | None
             runs: int = 1) -> dict:
     """``runs`` measurements (:func:`measure_once`); headline figures are their medians."""
     each = [measure_once(frames, input_path, offset if runs == 1 else None, sensor) for _ in range(runs)]
-    out = {"frames": sum(r["frames"] for r in each), "runs": len(each)}
-    for k in ("p50_ms", "p99_ms", "max_ms", "min_ms", "mean_ms"):
-        out[k] = median([r[k] for r in each])
-    out["lost"] = sum(r["lost"] for r in each)
-    out["posed"] = {k: median([r["posed"][k] for r in each]) for k in ("p50_ms", "p99_ms", "max_ms")}
-    out["hops"] = {h: {k: median([r["hops"][h][k] for r in each]) for k in ("p50_ms", "p99_ms")} for h in HOPS}
-    out["mean_payload_bytes"] = median([r["mean_payload_bytes"] for r in each])
+    out = {"frames": sum(r["frames"] for r in each), "runs": len(each),
+           **medians(each, ("p50_ms", "p99_ms", "max_ms", "min_ms", "mean_ms")), "lost": sum(r["lost"] for r in each),
+           **medians(each, ("posed", "hops", "mean_payload_bytes"))}
     out["stages"] = [f"sensor ({'bodycast sensor --source skeleton-file' if sensor == 'service' else 'probe'})",
                      "bodycast streamer (hop_stamps)", "receiver (bus + skelcodec decode + bodycast.pose)"]
     out["target_p99_ms"] = TARGET_P99_MS

@@ -2,7 +2,7 @@
 
 Each benchmark's ``add_arguments`` calls :func:`add_json_flag` and its ``run`` ends with
 ``return emit(result, args.json)``; latency benchmarks summarise their samples with
-:func:`percentiles`, and several runs' figures with :func:`median`.
+:func:`percentiles`, and several runs' figures with :func:`median` / :func:`medians`.
 """
 from __future__ import annotations
 
@@ -40,3 +40,13 @@ def median(values: list):
     the headline of several runs."""
     values = [v for v in values if v is not None]
     return round(float(np.median(values)), 3) if values else None
+
+
+def medians(runs: list[dict], keys) -> dict:
+    """{key: :func:`median` of that figure over ``runs``} for each of ``keys``; a figure that is a
+    dict (per hop, per part) is taken key by key the same way."""
+    out = {}
+    for k in keys:
+        vals = [r[k] for r in runs]
+        out[k] = medians(vals, vals[0]) if isinstance(vals[0], dict) else median(vals)
+    return out

@@ -56,7 +56,7 @@ def hosts():
                       BODYCAST_STREAMER_CURVE_ALLOW=f"{viewer_pub},{tap[0]}")
     receiver.env.update(BODYCAST_VIEWER_CURVE_SECRET="/data/keys/viewer.key_secret", BODYCAST_VIEWER_CURVE_SERVER=streamer_pub,
                         BODYCAST_TAP_CURVE_SECRET=tap[1], BODYCAST_TAP_CURVE_SERVER=streamer_pub)
-    h = {"sender": sender, "receiver": receiver, "streamer_key": (streamer_pub, ""), "intruder": intruder, "figures": {}}
+    h = {"sender": sender, "receiver": receiver, "streamer_pub": streamer_pub, "intruder": intruder, "figures": {}}
     yield h
     for p, side in ((sender, "sender"), (receiver, "receiver")):
         if p.leftovers():  # a test failed before the teardown test: keep what happened
@@ -176,7 +176,7 @@ def test_a_receiver_without_the_allowed_key_gets_nothing(hosts):
     res = docker("run", "--rm", "--network", r.network(), "--add-host", "host.docker.internal:host-gateway",
                  "-e", "BODYCAST_HOST_STREAMER=host.docker.internal",
                  "-e", f"BODYCAST_RECORD_CURVE_SECRET={hosts['intruder'][1]}",
-                 "-e", f"BODYCAST_RECORD_CURVE_SERVER={hosts['streamer_key'][0]}",
+                 "-e", f"BODYCAST_RECORD_CURVE_SERVER={hosts['streamer_pub']}",
                  "bodycast-core:latest", "record", "-o", "/tmp/intruder.mcap", "--topics", "net.scan", "net.skeleton",
                  "--duration", "6", timeout=90)
     assert "record: 0 messages" in res.stderr, res.stderr[-800:]
