@@ -49,5 +49,6 @@ def test_device_tests_pass_in_the_device_environment(tmp_path):
     r = subprocess.run([str(PY), "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs", *DEVICE_TESTS],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     sys.stdout.write(r.stdout[-3000:])
-    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    # a crash in an SDK's own thread prints the faulting test at the head of stderr, not its tail
+    assert r.returncode == 0, r.stdout[-4000:] + "\n" + r.stderr[:3000]
     assert "mediapipe lives in .venv-device" not in r.stdout and "not loadable here" not in r.stdout

@@ -105,3 +105,33 @@ def test_depth_scale_turns_units_into_millimetres():
     np.testing.assert_array_equal(depth_to_mm(raw, 0.001), raw)
     np.testing.assert_array_equal(depth_to_mm(raw, 0.0001), [[0, 100, 6554]])  # D405-style 0.1 mm units
     np.testing.assert_array_equal(depth_to_mm(np.array([[50000]], np.uint16), 0.002), [[65535]])  # clipped
+
+
+class _Passes:
+    """RealsensePlayback with its SDK passes replaced by given frame lists (no file, no SDK):
+    the retry of a pass that gave no frame, which librealsense 2.59.1 does now and then."""
+
+    def __init__(self, passes):
+        from services.sensor.realsense import RealsensePlayback
+        self.src = object.__new__(RealsensePlayback)
+        self.src.path, self.plays = "x.bag", iter(passes)
+
+        def play():
+            frames = next(self.plays)
+            yield from frames
+            return len(frames)
+        self.src._play = play
+
+
+def test_a_realsense_playback_that_gives_no_frame_is_played_again(caplog):
+    p = _Passes([[], ["f0", "f1"]])
+    assert list(p.src.frames()) == ["f0", "f1"]
+    assert "the playback gave no frame (try 1 of 3)" in caplog.text
+
+
+def test_a_realsense_file_that_never_gives_a_frame_is_an_error():
+    from services.sensor.errors import SourceError
+    p = _Passes([[], [], [], ["never"]])
+    with pytest.raises(SourceError, match="no frame could be read"):
+        list(p.src.frames())
+    assert next(p.plays) == ["never"]  # three tries, no more

@@ -13,6 +13,7 @@ No body tracking (``has_bodies`` False: run ``bodycast pose``). Live, a lost cam
 """
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Iterator
 
@@ -24,6 +25,8 @@ from .device_axes import mirror_image, mirrored_extrinsics, mirrored_intrinsics
 from .errors import NoDeviceError, SourceError
 from .frame import SensorFrame
 from .retry import DeviceLost, LiveSource
+
+log = logging.getLogger("sensor")
 
 LIVE_DEPTH = (640, 480, 30)  # every D4xx has these modes
 LIVE_COLOR = (1280, 720, 30)
@@ -48,13 +51,56 @@ def extrinsics_of(e) -> tuple[np.ndarray, np.ndarray]:
     return mirrored_extrinsics(R, np.asarray(e.translation, np.float64))
 
 
+def stream_calibration(depth, color, source: str = "realsense") -> Calibration:
+    """Depth and colour rs.video_stream_profile -> Calibration (intrinsics, depth -> colour)."""
+    return Calibration(intrinsics_of(depth.get_intrinsics()), intrinsics_of(color.get_intrinsics()),
+                       *extrinsics_of(depth.get_extrinsics_to(color)), source)
+
+
 def profile_calibration(profile, source: str = "realsense") -> Calibration:
     """A started pipeline profile -> Calibration (depth and colour streams)."""
     rs = load_sdk()
-    d = profile.get_stream(rs.stream.depth).as_video_stream_profile()
-    c = profile.get_stream(rs.stream.color).as_video_stream_profile()
-    return Calibration(intrinsics_of(d.get_intrinsics()), intrinsics_of(c.get_intrinsics()),
-                       *extrinsics_of(d.get_extrinsics_to(c)), source)
+    return stream_calibration(profile.get_stream(rs.stream.depth).as_video_stream_profile(),
+                              profile.get_stream(rs.stream.color).as_video_stream_profile(), source)
+
+
+_PLAYBACK_CONTEXT = None
+
+
+def playback_context(rs):
+    """The one librealsense context every ``.bag`` playback of this process uses. With a new
+    context per pipeline, and a pipeline started only to read the calibration, librealsense
+    2.59.1 crashed in one of its own threads now and then (SIGSEGV/SIGABRT: 3 of 4 runs of 60
+    open-and-play cycles beside a CPU hog); one context and a calibration read without streaming
+    ran 300 cycles clean."""
+    global _PLAYBACK_CONTEXT
+    if _PLAYBACK_CONTEXT is None:
+        _PLAYBACK_CONTEXT = rs.context()
+    return _PLAYBACK_CONTEXT
+
+
+def file_calibration(rs, path: Path) -> tuple[Calibration, float]:
+    """A ``.bag`` file -> (Calibration, depth scale in metres per unit), read from its recorded
+    stream profiles without starting a stream; SourceError for a file that is not a RealSense
+    recording or lacks a depth or colour stream."""
+    ctx = playback_context(rs)
+    try:
+        dev = ctx.load_device(str(path))
+    except RuntimeError as e:
+        raise SourceError(path, f"not a RealSense recording (librealsense: {e})") from None
+    try:
+        streams, scale = {}, None
+        for sensor in dev.query_sensors():
+            if sensor.is_depth_sensor():
+                scale = float(sensor.as_depth_sensor().get_depth_scale())
+            for sp in sensor.get_stream_profiles():
+                if sp.is_video_stream_profile():
+                    streams.setdefault(sp.stream_type(), sp.as_video_stream_profile())
+        if rs.stream.depth not in streams or rs.stream.color not in streams:
+            raise SourceError(path, "needs a depth and a colour stream")
+        return stream_calibration(streams[rs.stream.depth], streams[rs.stream.color]), scale or 0.001
+    finally:
+        ctx.unload_device(str(path))
 
 
 def depth_to_mm(raw: np.ndarray, depth_scale_m: float) -> np.ndarray:
@@ -98,51 +144,60 @@ class RealsensePlayback:
 
     name = "realsense"
     has_bodies = False
+    #: how long a frame may take to come before the file counts as unreadable (ms; a loaded
+    #: machine took over a second for the first one)
+    read_timeout_ms = 10_000
+    attempts = 3
 
     def __init__(self, path: str):
         self.rs = load_sdk()
         self.path = Path(path)
         if not self.path.is_file():
             raise SourceError(self.path, "no such file" if not self.path.exists() else "not a file")
-        pipe, prof = self._start()
-        try:
-            self.calibration = profile_calibration(prof)
-            self.depth_scale_m = float(prof.get_device().first_depth_sensor().get_depth_scale())
-        finally:
-            pipe.stop()
+        self.calibration, self.depth_scale_m = file_calibration(self.rs, self.path)
 
     def _start(self):
         rs = self.rs
-        pipe, cfg = rs.pipeline(), rs.config()
+        pipe, cfg = rs.pipeline(playback_context(rs)), rs.config()
         try:
             cfg.enable_device_from_file(str(self.path), repeat_playback=False)
             prof = pipe.start(cfg)
         except RuntimeError as e:
             raise SourceError(self.path, f"not a RealSense recording (librealsense: {e})") from None
-        try:
-            prof.get_stream(rs.stream.depth)
-            prof.get_stream(rs.stream.color)
-        except RuntimeError:
-            pipe.stop()
-            raise SourceError(self.path, "needs a depth and a colour stream") from None
-        prof.get_device().as_playback().set_real_time(False)
-        return pipe, prof
+        playback = prof.get_device().as_playback()
+        playback.set_real_time(False)
+        return pipe, playback
 
     def frames(self) -> Iterator[SensorFrame]:
-        pipe, _ = self._start()
-        seq, t0 = 0, None
+        # librealsense 2.59.1 now and then ends a playback without handing over a frame (2 of 40
+        # plays of the one-frame test file beside a CPU hog): a play that gave none is tried again
+        for attempt in range(1, self.attempts + 1):
+            seq = yield from self._play()
+            if seq:
+                return
+            if attempt < self.attempts:
+                log.warning("%s: the playback gave no frame (try %d of %d); playing it again",
+                            self.path, attempt, self.attempts)
+        raise SourceError(self.path, "no frame could be read")
+
+    def _play(self):
+        """Yield every frame set of one pass over the file; return how many there were."""
+        pipe, playback = self._start()
+        seq, t0, waited_ms, step_ms = 0, None, 0, 250
         try:
             while True:
-                ok, fs = pipe.try_wait_for_frames(1000)
-                if not ok:
-                    break
+                ok, fs = pipe.try_wait_for_frames(step_ms)
+                if not ok:  # the end of the file, or a slow read
+                    waited_ms += step_ms
+                    if playback.current_status() == self.rs.playback_status.stopped or waited_ms >= self.read_timeout_ms:
+                        return seq
+                    continue
+                waited_ms = 0
                 t0 = fs.get_timestamp() if t0 is None else t0
                 yield frameset_frame(fs, self.depth_scale_m, seq, t0)
                 seq += 1
         finally:
             pipe.stop()
-        if seq == 0:
-            raise SourceError(self.path, "no frame could be read")
 
 
 class RealsenseDevice:
