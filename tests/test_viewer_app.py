@@ -106,6 +106,17 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         assert viewer.hud.kbit_s(now) >= 0 and viewer.hud.latency_ms() is not None
         parts = viewer.hud.parts_ms()  # measured: the bus read -> out of the buffer (no renderer here)
         assert parts["network"] is not None and parts["buffer"] is not None and parts["render"] is None
+        # messages read after waiting through a render do not count their wait as network time:
+        # 20 of the last 30 stamped a second ago, the network part stays what the prompt ones say
+        for k in range(20):
+            old_stamp = t0 - 1_000_000_000 + k
+            pskel.publish({"payload": enc.encode(frames[k], old_stamp)}, 40 + k, old_stamp)
+        got, end = [], time.monotonic() + 3
+        while len(got) < 20 and time.monotonic() < end:
+            got += rx.poll(50)
+        for m in got:
+            viewer.handle(m, time.monotonic(), waited_s=0.1)
+        assert len(got) == 20 and viewer.hud.parts_ms()["network"] < 500 <= max(ms for ms, _ in viewer.hud._lat)
         assert 0 <= viewer.jitter.status()["delay_ms"] <= 20.0  # within the ceiling (jitter_ms)
         # posed vertices follow the frame: same as skinning the decoded frame directly
         v, _ = viewer.posed(4, last)

@@ -130,6 +130,16 @@ def test_hud_latency_in_measured_parts():
     assert h.lines(1.0)[1] == "skeleton latency 2.0 ms network + 5.5 ms buffer + 14.0 ms render"
 
 
+def test_hud_network_part_leaves_out_messages_that_waited_through_a_render():
+    h = HudStats()
+    for k in range(10):
+        h.on_skeleton(60, 30.0, k / 30, prompt=False)  # read after a render: all there is
+    assert h.parts_ms()["network"] == 30.0
+    for k in range(10, 20):
+        h.on_skeleton(60, 2.0 if k % 2 else 31.0, k / 30, prompt=k % 2 == 1)
+    assert h.parts_ms()["network"] == 2.0 and h.latency_ms() == 2.0
+
+
 def test_navigation_is_bounded_by_the_walls():
     room = Room(0.0, 2.0, -0.9, 6.0, 6.0, 2.8)
     nav = Navigator(room, target=(0.0, 0.0, 2.0))

@@ -153,7 +153,7 @@ class Viewer:
         try:
             d = self.decoder.decode(bytes(msg.fields["payload"]))
         finally:
-            self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now)
+            self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now, self._read_promptly())
         if d is None:  # a delta frame after a gap: waits for the next keyframe (counted by seq below)
             self._ask_keyframe(now)
             return
@@ -162,6 +162,11 @@ class Viewer:
                 self.body_id = None
             return
         self._offer(d["body_id"], d, int(d["stamp_ns"]), now, msg.recv_wall_ns)
+
+    def _read_promptly(self) -> bool:
+        """The message being handled was read as it arrived (within the jitter buffer's
+        ``exact_ms``), not after waiting unread through a render."""
+        return self._waited_s * 1e9 <= self.jitter.exact_ns
 
     def _ask_keyframe(self, now: float) -> None:
         """After a gap, ask for a keyframe at once instead of waiting up to a keyframe interval; at
@@ -172,7 +177,7 @@ class Viewer:
             self.request_keyframe()
 
     def _sensor_bodies(self, msg, now):
-        self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now)
+        self.hud.on_skeleton(msg.nbytes, _latency_ms(msg), now, self._read_promptly())
         bodies = msg.fields["bodies"]
         for b in bodies:
             frame = {"body_id": int(b["body_number"]), "tracking_id": int(b["tracking_id"]),

@@ -6,7 +6,9 @@ gives the text the renderer draws (toggle with ``h``).
 * render fps: frames drawn in the last second;
 * skeleton latency, in measured parts (each the median of the last 30 frames, ms):
   ``network``: receive time minus the frame's header ``stamp_ns`` (sensor capture, wall clock;
-  needs synchronised clocks across hosts), every skeleton message; ``buffer``: arrival to applied
+  needs synchronised clocks across hosts), of the skeleton messages read as they arrived: one
+  that waited unread while the viewer rendered would count the render as network (when every
+  recent message waited, those count, for want of better); ``buffer``: arrival to applied
   (the jitter buffer's wait, monotonic clock), frames applied; ``render``: applied to the render
   call's return (skinning and drawing), frames rendered. Their sum is sensor to screen;
 * skeleton kbit/s: serialized bytes of skeleton messages received in the last second;
@@ -26,7 +28,7 @@ class HudStats:
         self.window_s = window_s
         self._render: deque = deque()
         self._skel: deque = deque()  # (mono, nbytes)
-        self._lat: deque = deque(maxlen=30)  # network part, ms
+        self._lat: deque = deque(maxlen=30)  # network part: (ms, read as it arrived)
         self._buffer: deque = deque(maxlen=30)  # arrival -> applied, ms
         self._shown: deque = deque(maxlen=30)  # applied -> rendered, ms
         self.lost = 0
@@ -38,11 +40,17 @@ class HudStats:
         while self._render and self._render[0] < now - self.window_s:
             self._render.popleft()
 
-    def on_skeleton(self, nbytes: int, latency_ms: float | None, now: float) -> None:
+    def on_skeleton(self, nbytes: int, latency_ms: float | None, now: float, prompt: bool = True) -> None:
+        """A skeleton message of ``nbytes`` read at ``now`` (monotonic s), ``latency_ms`` after its
+        sensor stamp; ``prompt``: read as it arrived, not after waiting through a render."""
         self._skel.append((now, int(nbytes)))
         if latency_ms is not None and np.isfinite(latency_ms):
-            self._lat.append(float(latency_ms))
+            self._lat.append((float(latency_ms), bool(prompt)))
         self._trim(now)
+
+    def _network(self) -> list[float]:
+        prompt = [ms for ms, ok in self._lat if ok]
+        return prompt or [ms for ms, _ in self._lat]
 
     def on_applied(self, buffer_ms: float) -> None:
         """A frame left the jitter buffer ``buffer_ms`` after it arrived."""
@@ -69,12 +77,13 @@ class HudStats:
 
     def latency_ms(self) -> float | None:
         """The network part (ms; None before a frame)."""
-        return float(np.median(self._lat)) if self._lat else None
+        net = self._network()
+        return float(np.median(net)) if net else None
 
     def parts_ms(self) -> dict:
         """{network, buffer, render}: medians of the last 30 (ms, None where none yet)."""
         return {k: (round(float(np.median(d)), 2) if d else None)
-                for k, d in (("network", self._lat), ("buffer", self._buffer), ("render", self._shown))}
+                for k, d in (("network", self._network()), ("buffer", self._buffer), ("render", self._shown))}
 
     def lines(self, now: float) -> list[str]:
         parts = self.parts_ms()
