@@ -72,7 +72,7 @@ def playback_context(rs):
     context per pipeline, and a pipeline started only to read the calibration, librealsense
     2.59.1 crashed in one of its own threads now and then (SIGSEGV/SIGABRT: 3 of 4 runs of 60
     open-and-play cycles beside a CPU hog); one context and a calibration read without streaming
-    ran 300 cycles clean."""
+    ran 340 cycles without a crash."""
     global _PLAYBACK_CONTEXT
     if _PLAYBACK_CONTEXT is None:
         _PLAYBACK_CONTEXT = rs.context()

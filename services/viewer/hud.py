@@ -10,7 +10,8 @@ gives the text the renderer draws (toggle with ``h``).
   that waited unread while the viewer rendered would count the render as network (when every
   recent message waited, those count, for want of better); ``buffer``: arrival to applied
   (the jitter buffer's wait, monotonic clock), frames applied; ``render``: applied to the render
-  call's return (skinning and drawing), frames rendered. Their sum is sensor to screen;
+  call's return (skinning and drawing), frames rendered. Their sum is sensor to screen, less any
+  wait for a render that a frame left out of ``network`` had;
 * skeleton kbit/s: serialized bytes of skeleton messages received in the last second;
 * frames lost: transport sequence gaps + frames the decoder could not use (gap until keyframe) +
   frames dropped late by the jitter buffer;
