@@ -9,7 +9,7 @@ real Kinect v2 kinectron recording, else FILE):
   float32: ``numbers_bytes`` = 1,400 — in .NET-BinaryFormatter-like framing
   (:mod:`benchmarks.nrbf`): ``framed_bytes``, beside the thesis's measured 3,558 B. Bone position
   = the midpoint of the bone (parent joint to joint; the root bone: SpineBase), bone rotation =
-  the bone frame of :func:`bodycast.pose.bone_rotations`.
+  the bone frame of :func:`bodycast.bone_frames.bone_rotations`.
 * ``float32_zstd``: 25 positions + 25 orientations as float32 (700 B) compressed by zstd
   (level 3) per frame on its own (``per_frame_bytes``) and as one stream flushed after every
   frame, so each frame may refer to the ones before (``stream_bytes``: what a frame adds).
@@ -47,7 +47,7 @@ import cv2
 import numpy as np
 import zstandard
 
-from bodycast import pose
+from bodycast import bone_frames
 from bodycast.skeleton import INDEX, JOINTS, N_JOINTS, PARENTS
 
 from .nrbf import Obj, Structs, serialize
@@ -91,7 +91,7 @@ def thesis_frame_object(body: dict) -> Obj:
     thesis's skeleton frame class."""
     p = np.asarray(body["position_m"], np.float32)
     q = np.asarray(body["orientation_xyzw"], np.float32)
-    bq = pose.bone_rotations(p, q, bool(body.get("has_orientation")))
+    bq = bone_frames.bone_rotations(p, q, bool(body.get("has_orientation")))
     return Obj("SkeletonFrame", [("jointPositions", Structs("SerializableVector3", V3, p)),
                                  ("jointRotations", Structs("SerializableQuaternion", QUAT, q)),
                                  ("bonePositions", Structs("SerializableVector3", V3, bone_positions(p))),
@@ -170,7 +170,7 @@ def vmc_bundle(body: dict) -> bytes:
     """One body as a VMC frame: the root pose, then every joint as ``/VMC/Ext/Bone/Pos`` with its
     position relative to its parent joint (metres) and its bone rotation (xyzw)."""
     p = np.asarray(body["position_m"], np.float64)
-    q = pose.bone_rotations(p, np.asarray(body["orientation_xyzw"], np.float64), bool(body.get("has_orientation")))
+    q = bone_frames.bone_rotations(p, np.asarray(body["orientation_xyzw"], np.float64), bool(body.get("has_orientation")))
     local = p - np.where(PARENTS[:, None] >= 0, p[np.maximum(PARENTS, 0)], 0.0)
     msgs = [osc_message("/VMC/Ext/Root/Pos", "root", *p[0], *q[0])]
     for name in JOINTS:

@@ -5,7 +5,7 @@ Every stage is its own process on loopback: the sensor (``bodycast sensor --sour
 --loop``: publishes ``sensor.bodies`` at the recording's rate, stamped with the wall clock of the
 instant each frame is due), the streamer (``bodycast streamer`` with ``hop_stamps`` on), and a
 receiver (``benchmarks.probe receiver --pose``) that decodes every net.skeleton payload with
-bodycast.skelcodec and runs the viewer's pose step (``bodycast.pose.bone_matrices``) on it.
+bodycast.skelcodec and runs the viewer's pose step (``bodycast.bone_frames.bone_matrices``) on it.
 ``latency`` = wall clock when the frame is decoded minus the stamp of the sensor.bodies message it
 came from; ``posed`` = the same once its bone frames are computed. ``lost`` = net.skeleton sequence
 numbers missing between the first and last decoded frame.
@@ -88,7 +88,7 @@ def measure(frames: int = 300, input_path: str | None = None, offset: int | None
            **medians(each, ("p50_ms", "p99_ms", "max_ms", "min_ms", "mean_ms")), "lost": sum(r["lost"] for r in each),
            **medians(each, ("posed", "hops", "mean_payload_bytes"))}
     out["stages"] = [f"sensor ({'bodycast sensor --source skeleton-file' if sensor == 'service' else 'probe'})",
-                     "bodycast streamer (hop_stamps)", "receiver (bus + skelcodec decode + bodycast.pose)"]
+                     "bodycast streamer (hop_stamps)", "receiver (bus + skelcodec decode + bodycast.bone_frames)"]
     out["target_p99_ms"] = TARGET_P99_MS
     if runs > 1:
         out["each_run"] = [{k: r[k] for k in ("p50_ms", "p99_ms", "max_ms", "lost")} | {"posed_p99_ms": r["posed"]["p99_ms"]}

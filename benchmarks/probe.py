@@ -124,8 +124,8 @@ def _receiver(a) -> int:
     hops: dict = {k: [] for k in HOPS}
     rep["latency_posed_ms"] = []
     if a.pose:
-        from bodycast import pose
-        posing = pose.bone_matrices
+        from bodycast import bone_frames
+        posing = bone_frames.bone_matrices
     gc.freeze()  # start-up objects out of the collector's way (shorter GC pauses per frame)
     while time.monotonic() < end and (a.frames <= 0 or rep["decoded"] < a.frames):
         if job is not None and job.done():
@@ -311,7 +311,7 @@ def main(argv=None) -> int:
     v.add_argument("--curve-server", default="")
     v.add_argument("--rcvbuf", type=int, default=RECEIVER_RCVBUF, help="SO_RCVBUF of its sockets (0 = default)")
     v.add_argument("--one-path", action="store_true", help="connect net.skeleton's main endpoint only")
-    v.add_argument("--pose", action="store_true", help="run the viewer's pose step (bodycast.pose) on every frame")
+    v.add_argument("--pose", action="store_true", help="run the viewer's pose step (bodycast.bone_frames) on every frame")
     v.add_argument("--no-keyframe-requests", dest="keyframe_requests", action="store_false",
                    help="after a gap, wait for the next scheduled keyframe instead of asking for one")
     v.add_argument("--reconnect-ms", type=int, default=1000,

@@ -10,7 +10,7 @@ codec tests. One recipe, two textures:
   the 25 Kinect influences by transferring MakeHuman's own skin weights: each MakeHuman bone goes
   to the nearest Kinect bone (mean distance of its head, middle and tail to the Kinect bone
   segment), and a vertex's weights are summed per Kinect bone (top 4 kept). Bind rotations are
-  the bone frames of the bind joints (:func:`bodycast.pose.bone_rotations`). Texture: the
+  the bone frames of the bind joints (:func:`bodycast.bone_frames.bone_rotations`). Texture: the
   procedural clothing painted at 512 px, JPEG quality 90.
 * :func:`scan_like`: the same body with a texture the size a scan's photo texture has: 1024 px,
   fabric noise (a little per-texel detail, seeded by ``scan_id``), JPEG quality 95, so that
@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from bodycast import pose
+from bodycast import bone_frames
 from bodycast.model import BodyModel
 from bodycast.skeleton import JOINTS, N_JOINTS
 
@@ -47,9 +47,9 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def transfer_weights(person, joints_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MakeHuman skin weights -> ((N, 4) uint8 influence ids, (N, 4) float32 weights) over the
-    Kinect bones starting at each joint (bodycast.pose contract)."""
-    starts = np.flatnonzero(pose.CHILD >= 0)
-    a, b = joints_body[starts], joints_body[pose.CHILD[starts]]
+    Kinect bones starting at each joint (bodycast.bone_frames contract)."""
+    starts = np.flatnonzero(bone_frames.CHILD >= 0)
+    a, b = joints_body[starts], joints_body[bone_frames.CHILD[starts]]
     h, t = np.asarray(person.bone_heads, np.float64), np.asarray(person.bone_tails, np.float64)
     d = (_seg_dist(h, a, b) + _seg_dist((h + t) / 2, a, b) + _seg_dist(t, a, b)) / 3
     bone_to_inf = starts[np.argmin(d, 1)]  # (B,) MakeHuman bone -> Kinect influence
@@ -121,7 +121,7 @@ def body_model(scan_id: int = 1, subdivisions: int = 0, texture_px: int = 512, q
     return BodyModel(scan_id=scan_id, method="skin", vertices_m=body_to_camera(v).astype(np.float32),
                      faces=np.ascontiguousarray(f, np.int32), uv=uv.astype(np.float32), texture_jpeg=jpg,
                      joints_m=joints.astype(np.float32),
-                     bind_rotation_xyzw=pose.bone_rotations(joints).astype(np.float32),
+                     bind_rotation_xyzw=bone_frames.bone_rotations(joints).astype(np.float32),
                      skin_joints=ji, skin_weights=jw.astype(np.float32))
 
 

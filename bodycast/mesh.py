@@ -75,3 +75,14 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     o = V.mean(0)
     a, b, c = V[F[:, 0]] - o, V[F[:, 1]] - o, V[F[:, 2]] - o
     return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+
+
+def outward_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The one home of winding: (F, 3) faces wound counter-clockwise seen from outside (the
+    schemas' rule), i.e. ``faces`` itself, or reversed when the mesh's signed volume is negative.
+    Every consumer that culls back faces or derives outward normals (the desktop actor, the
+    skinner's normals, the glTF writer for the web page) calls this instead of fixing it itself."""
+    F = np.asarray(faces)
+    if len(F) and signed_volume(vertices, F) < 0:
+        return np.ascontiguousarray(F[:, ::-1])
+    return F

@@ -48,9 +48,6 @@ class Registry:
         except KeyError:
             raise KeyError(f"unknown topic {name!r}; known: {', '.join(sorted(self.topics))}") from None
 
-    def published_by(self, service: str) -> list[Topic]:
-        return [t for t in self.topics.values() if t.publisher == service]
-
 
 @functools.cache
 def load(path: str | None = None) -> Registry:

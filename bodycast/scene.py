@@ -17,7 +17,7 @@ needs across messages and turns each decoded message into :class:`Item` s:
   :func:`bodycast.scancodec.decode`) and ``sensor.truth`` -> ``mesh`` items: :class:`Mesh`
   (vertices (N, 3) float32 metres, faces (F, 3) int32, per-vertex RGB from the texture).
 * The animated body: with a body model held (``scan.body`` or ``net.scan``, the newest) each new
-  skeleton poses it (:mod:`bodycast.pose` bone frames, :mod:`bodycast.skinning` DQS; rigid LBS
+  skeleton poses it (:mod:`bodycast.bone_frames` bone frames, :mod:`bodycast.skinning` DQS; rigid LBS
   for cages models) -> a ``mesh`` item ``body/animated``. ``net.skeleton`` drives it once seen
   (what a receiver shows), else the first body of ``sensor.bodies``.
 * Every message -> a ``meta`` item: its header, the counters the caller passes and a summary of
@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from . import pose, scancodec, skelcodec, skinning
+from . import bone_frames, scancodec, skelcodec, skinning
 from .camera import Calibration
 from .drops import DropCounter
 from .model import BodyModel
@@ -202,8 +202,8 @@ class Scene:
             return []
         m = self.model
         has_or = bool(body.get("has_orientation"))
-        rot = pose.bone_rotations(body["position_m"], body.get("orientation_xyzw"), has_or, rest=m.bind_rotation_xyzw)
-        M = pose.skin_matrices(m.joints_m, m.bind_rotation_xyzw, body["position_m"], rot)
+        rot = bone_frames.bone_rotations(body["position_m"], body.get("orientation_xyzw"), has_or, rest=m.bind_rotation_xyzw)
+        M = bone_frames.skin_matrices(m.joints_m, m.bind_rotation_xyzw, body["position_m"], rot)
         skin = skinning.lbs if m.method == "cages" or self.method == "lbs" else skinning.dqs
         v = skin(np.asarray(m.vertices_m), np.asarray(m.skin_joints, np.int64), np.asarray(m.skin_weights), M)
         mesh = Mesh(v, self.model_mesh.faces, _colors=self._rest_colors)

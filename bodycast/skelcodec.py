@@ -123,11 +123,10 @@ from .bitio import (CLASS_OF, N_CLASSES, THETA_BITS, TOTAL, BitstreamError, Rang
                     write_uvarint, zigzag)
 from .errors import ReasonError
 from .rotations import qmul, rotation_error_deg, shortest_arc
-from .skeleton import N_JOINTS, PARENTS, TOPO_ORDER
+from .skeleton import MAX_BODIES, N_JOINTS, PARENTS, TOPO_ORDER
 
 FORMAT = 2
 MAGIC_NIBBLE = 0xC
-MAX_BODIES = 6
 SEQ_BITS = 13
 SEQ_MOD = 1 << SEQ_BITS
 STALE_WINDOW = 2048  # a frame up to this many seqs behind the last decoded one is a late copy

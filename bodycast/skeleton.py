@@ -4,7 +4,7 @@ Camera space (Kinect convention): +X to the sensor's left, +Y up, +Z away from t
 its optical axis, metres. A joint's orientation (x, y, z, w) is an absolute rotation whose +Y
 axis runs along the bone that ENDS at the joint (parent -> joint), as the real Kinect v2
 recordings show (SpineBase, the root, points its +Y up the spine); leaf joints (Head, HandTips,
-Thumbs, Feet) carry zero quaternions as the SDK gives them. bodycast.pose turns these into
+Thumbs, Feet) carry zero quaternions as the SDK gives them. bodycast.bone_frames turns these into
 the per-bone frames used for skinning.
 """
 from __future__ import annotations
@@ -20,6 +20,10 @@ JOINTS = (
     "SpineShoulder", "HandTipLeft", "ThumbLeft", "HandTipRight", "ThumbRight",
 )
 N_JOINTS = 25
+#: Bodies tracked at once (Kinect v2 and Azure Kinect: six). The one home of the body limit: the
+#: skeleton codec's body numbers, the skeleton-file readers, the Kinect v2 source and the
+#: ``bodies`` schema's ``max_items`` (tests/test_skeleton.py checks the schema agrees).
+MAX_BODIES = 6
 INDEX = {n: i for i, n in enumerate(JOINTS)}
 
 _PARENT_NAMES = {

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.skipif(not PY.exists(), reason=f"{PY} missing: run scri
 
 #: what the device side imports (the SDK sources, the pose service, the sensor's loop)
 FLOOR = ["bodycast.codec", "bodycast.bus", "bodycast.registry", "bodycast.config", "bodycast.camera",
-         "bodycast.skeleton", "bodycast.rotations", "bodycast.pose", "bodycast.service", "bodycast.mcapio",
+         "bodycast.skeleton", "bodycast.rotations", "bodycast.bone_frames", "bodycast.service", "bodycast.mcapio",
          "bodycast.latest", "bodycast.pacing", "bodycast.cli", "services.sensor.main", "services.sensor.live",
          "services.sensor.k4a_sdk", "services.sensor.realsense", "services.sensor.k4a", "services.pose.main",
          "services.pose.body", "services.pose.segment", "benchmarks.pose"]

@@ -6,7 +6,7 @@ import trimesh
 from bodycast import schema
 from bodycast.surface_distance import surface_error
 from bodycast.model import BodyModel
-from bodycast.pose import bone_rotations, skin_matrices
+from bodycast.bone_frames import bone_rotations, skin_matrices
 from bodycast.skinning import lbs
 from services.rigger import surface
 from services.rigger.build import new_scan_id
@@ -105,7 +105,7 @@ def test_model_message_and_bind_pose(built):
 
 
 def test_posing_moves_the_forearm_rigidly_with_its_bones(built):
-    """Bend the left elbow 70 degrees (frames from bodycast.pose, skinning.lbs, as the viewer
+    """Bend the left elbow 70 degrees (frames from bodycast.bone_frames, skinning.lbs, as the viewer
     does): forearm vertices turn rigidly about the elbow, the hand goes with them, the torso stays."""
     from bodycast.skeleton import INDEX
     from scipy.spatial.transform import Rotation

@@ -5,7 +5,7 @@ import pytest
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
-from bodycast import pose, scancodec, schema, skinning
+from bodycast import bone_frames, scancodec, schema, skinning
 from bodycast.mesh import signed_volume
 from bodycast.skeleton import INDEX
 from bodycast.surface_distance import point_to_surface_m
@@ -57,7 +57,7 @@ def test_linking_triangles_join_neighbouring_parts(built):
     print(f"\nlinking triangles: {100 * frac:.1f} % of the faces")
     assert 0.01 < frac < 0.2
     # every linking triangle joins parts whose bones touch (head and feet never meet)
-    bone_joint = np.stack([PART_INFLUENCE, pose.CHILD[PART_INFLUENCE]], 1)
+    bone_joint = np.stack([PART_INFLUENCE, bone_frames.CHILD[PART_INFLUENCE]], 1)
     touch = np.array([[len(set(bone_joint[a]) & set(bone_joint[b])) > 0 or a == b for b in range(N_PARTS)]
                       for a in range(N_PARTS)])
     # parts sharing one bone (shoulder and upper arm, elbow and lower arm, knee and lower leg) touch too
@@ -141,7 +141,7 @@ def _bent(joints: np.ndarray) -> np.ndarray:
 def test_posing_keeps_every_part_rigid_and_stretches_the_links(built):
     m, _ = built
     P = _bent(m.joints_m)
-    M = pose.skin_matrices(m.joints_m, m.bind_rotation_xyzw, P, pose.bone_rotations(P))
+    M = bone_frames.skin_matrices(m.joints_m, m.bind_rotation_xyzw, P, bone_frames.bone_rotations(P))
     v = skinning.lbs(m.vertices_m, m.skin_joints.astype(np.int64), m.skin_weights, M)
     rng = np.random.default_rng(0)
     moved = 0

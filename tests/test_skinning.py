@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from bodycast import pose, skinning
+from bodycast import bone_frames, skinning
 from bodycast.model import BodyModel
 from services.viewer.animate import Skinner
 
@@ -142,8 +142,8 @@ def test_viewer_skinner_equals_general_skinning(demo, frame):
     m, _, P, Q = demo
     sk = Skinner(m)
     M = sk.matrices(P[frame], Q[frame], True)
-    np.testing.assert_allclose(M, pose.skin_matrices(m.joints_m, m.bind_rotation_xyzw, P[frame],
-                                                     pose.bone_rotations(P[frame], Q[frame], True, m.bind_rotation_xyzw)),
+    np.testing.assert_allclose(M, bone_frames.skin_matrices(m.joints_m, m.bind_rotation_xyzw, P[frame],
+                                                     bone_frames.bone_rotations(P[frame], Q[frame], True, m.bind_rotation_xyzw)),
                                atol=1e-5)
     j, w = m.skin_joints.astype(np.int64), m.skin_weights
     for method, ref in (("lbs", skinning.lbs), ("dqs", skinning.dqs)):

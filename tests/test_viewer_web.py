@@ -63,7 +63,7 @@ def test_a_pose_message_is_172_bytes_and_carries_the_bone_rotations(model):
     d = poses.decode(data)
     assert (d["number"], d["stamp_ns"], d["scan_id"]) == (7, 123456789, model.scan_id)
     assert np.allclose(d["root_m"], P[0], atol=1e-6)
-    # composed down the hierarchy, the local rotations give bodycast.pose's bone frames (the
+    # composed down the hierarchy, the local rotations give bodycast.bone_frames's bone frames (the
     # desktop viewer's skinning) to int16 precision
     want = pose.bone_matrices(P, rest=model.bind_rotation_xyzw)
     got = _world(d["local_xyzw"])

@@ -6,7 +6,7 @@ real Kinect recording): the orientation at joint c is the rotation of the bone t
 neck and arms, the person's outer side for knees and ankles (+X body-left for the left leg, -X
 for the right); zero quaternions for the leaves (Head, hand tips, thumbs, feet).
 
-The reference directions come from :func:`bodycast.pose.bone_matrices` (the torso frame from hip
+The reference directions come from :func:`bodycast.bone_frames.bone_matrices` (the torso frame from hip
 and shoulder lines, limb frames carried along by minimal rotations, the elbow / knee hinge for
 the roll): the frame of the bone that starts at c's parent (for the shoulders: the chest,
 SpineMid's, as SpineShoulder's leans with the neck) gives the forward (+Z) and sideways (+X)
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bodycast.pose import bone_matrices
+from bodycast.bone_frames import bone_matrices
 from bodycast.rotations import mat_to_quat
 from bodycast.skeleton import INDEX, LEAVES, N_JOINTS, PARENTS
 

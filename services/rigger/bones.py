@@ -1,6 +1,6 @@
 """Bind pose of the skeleton: joint positions and bone frames of the front view.
 
-The bone frames follow the rigger <-> viewer contract of :mod:`bodycast.pose` (influence ``j`` =
+The bone frames follow the rigger <-> viewer contract of :mod:`bodycast.bone_frames` (influence ``j`` =
 the bone starting at joint ``j``, +Y along the bone, roll from neighbouring joints and trusted
 Kinect orientations; leaves take their parent's rotation), computed by the same function the
 viewer uses so bind and animation frames agree exactly.
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bodycast.pose import bone_rotations
+from bodycast.bone_frames import bone_rotations
 
 
 def bind_pose(body: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
-from bodycast.pose import CHILD
+from bodycast.bone_frames import CHILD
 from bodycast.skeleton import INDEX
 
 from .weights import attach

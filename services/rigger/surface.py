@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from bodycast.mesh import signed_volume
+from bodycast.mesh import outward_faces
 
 
 def view_cosine(P: np.ndarray, N: np.ndarray, eye: np.ndarray) -> np.ndarray:
@@ -172,8 +172,7 @@ def reconstruct(P: np.ndarray, N: np.ndarray, depth: int = 8, trim_m: float = 0.
     drop_v = (dist > trim_m) & (dens < max(thr, np.quantile(dens, 0.2))) | (dist > 3 * trim_m)
     F = F[~drop_v[F].any(1)]
     V, F = clean(V, F)
-    if signed_volume(V, F) < 0:
-        F = F[:, [0, 2, 1]]
+    F = outward_faces(V, F)
     filled = 0
     if fill_perimeter_m > 0:
         V, F, filled = fill_holes(V, F, fill_perimeter_m)

@@ -1,6 +1,6 @@
 """Automatic skin weights for the 25-joint Kinect skeleton: bone heat diffusion on the mesh.
 
-Skin influence ``j`` is the rigid frame of the bone that starts at joint ``j`` (bodycast.pose):
+Skin influence ``j`` is the rigid frame of the bone that starts at joint ``j`` (bodycast.bone_frames):
 the upper arm is influence ShoulderLeft/Right, the forearm Elbow, the hand Wrist (palm) and Hand
 (fingers), thigh Hip, shin Knee, foot Ankle, pelvis SpineBase, chest SpineMid and SpineShoulder
 (with the clavicles), neck and head Neck. Each influence is a set of segments (:func:`segments`).
@@ -24,7 +24,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
-from bodycast.pose import CHILD
+from bodycast.bone_frames import CHILD
 from bodycast.skeleton import INDEX
 
 _I = INDEX

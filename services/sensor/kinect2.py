@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from bodycast.camera import KINECT2_COLOR, KINECT2_DEPTH_TO_COLOR_T_M, Calibration, Intrinsics
-from bodycast.skeleton import LEAVES, N_JOINTS
+from bodycast.skeleton import LEAVES, MAX_BODIES, N_JOINTS
 
 from .errors import NoDeviceError
 from .frame import SensorFrame
@@ -85,7 +85,7 @@ def body_fields(body, body_number: int) -> dict | None:
 def bodies_fields(bodies) -> list[dict]:
     """The SDK's six body slots -> the tracked ones' field maps (slot = body_number)."""
     out = []
-    for i, b in enumerate(list(bodies)[:6]):
+    for i, b in enumerate(list(bodies)[:MAX_BODIES]):
         f = body_fields(b, i) if b is not None else None
         if f is not None:
             out.append(f)

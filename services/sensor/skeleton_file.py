@@ -47,13 +47,12 @@ from typing import Iterator
 import numpy as np
 
 from bodycast.camera import Calibration, kinect2
-from bodycast.skeleton import JOINTS, N_JOINTS, TRACKED
+from bodycast.skeleton import JOINTS, MAX_BODIES, N_JOINTS, TRACKED
 
 from .errors import SourceError
 from .frame import SensorFrame
 
 _F32_MAX = float(np.finfo(np.float32).max)
-MAX_BODIES = 6
 UINT64_MAX = 2**64 - 1
 NTU_FPS = 30.0
 FORMATS = ("kinectron-json", "labanotation-csv", "ntu-skeleton")

@@ -47,7 +47,7 @@ def add_arguments(p):
     add_flags(p, SETTINGS)
 
 
-def make_hook(cfg, ctx: zmq.Context, log):
+def make_hook(cfg, ctx: zmq.Context):
     """(bus hook, Allow or None): CURVE server on publishers when keys are configured, and the
     net.scan send buffer. The hook applies socket options queued in ``hook.next_opts``."""
     curve_hook, allow = curve.from_config(cfg, ctx, "streamer", "server")
@@ -68,7 +68,7 @@ def run(args) -> int:
     if cfg.curve_secret and not explicit_bind:
         cfg.bind = "0.0.0.0"
     ctx = zmq.Context.instance()
-    hook, allow = make_hook(cfg, ctx, None)
+    hook, allow = make_hook(cfg, ctx)
     stream = SkeletonStream(cfg.keyframe_interval, cfg.position_error_mm / 1000.0, cfg.rotation_error_deg)
     worker = LatestWins(functools.partial(encode_body_model, quality=cfg.texture_quality, texture_format=cfg.texture_format,
                                           max_bytes=cfg.scan_max_bytes), "scan-encode")

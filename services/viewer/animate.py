@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bodycast import pose
-from bodycast.mesh import signed_volume, vertex_normals
+from bodycast import bone_frames
+from bodycast.mesh import outward_faces, vertex_normals
 from bodycast.model import BodyModel
 from bodycast.rotations import dual_quats_wxyz, quat_to_mat
 from bodycast.skeleton import N_JOINTS, PARENTS, TOPO_ORDER
@@ -55,9 +55,7 @@ class Skinner:
         if model.normals is not None:
             nr = model.normals
         else:  # outward even if the mesh is wound clockwise (negative signed volume)
-            nr = vertex_normals(v, np.asarray(model.faces))
-            if signed_volume(v, np.asarray(model.faces)) < 0:
-                nr = -nr
+            nr = vertex_normals(v, outward_faces(v, model.faces))
         self.p = np.ascontiguousarray(v.T, np.float32)  # (3, N)
         self.q = np.ascontiguousarray(np.asarray(nr, np.float64).T, np.float32)  # (3, N)
         self.bind_joints = np.asarray(model.joints_m, np.float64)
@@ -66,8 +64,8 @@ class Skinner:
 
     # -- matrices
     def matrices(self, position_m, orientation_xyzw=None, has_orientation=False) -> np.ndarray:
-        """Skeleton frame -> (25, 4, 4) float64 skinning transforms (bodycast.pose contract)."""
-        R = pose.bone_matrices(position_m, orientation_xyzw, has_orientation, rest=self.bind_rot)
+        """Skeleton frame -> (25, 4, 4) float64 skinning transforms (bodycast.bone_frames contract)."""
+        R = bone_frames.bone_matrices(position_m, orientation_xyzw, has_orientation, rest=self.bind_rot)
         Rrel = R @ self._Rb_T
         M = np.zeros((N_JOINTS, 4, 4))
         M[:, :3, :3] = Rrel

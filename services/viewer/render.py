@@ -57,23 +57,14 @@ def polydata(vertices, faces, uv=None, normals=None):
     return mesh
 
 
-def signed_volume(vertices, faces) -> float:
-    """Signed volume (m^3) of a triangle mesh: > 0 when wound counter-clockwise seen from outside."""
-    from bodycast.mesh import signed_volume as volume
-    return volume(vertices, faces)
-
-
 class PersonActor:
     """One body model in the scene; ``update`` writes posed vertices / normals in place."""
 
     def __init__(self, plotter, model, vertices, normals, subplot=None):
         from vtkmodules.util.numpy_support import vtk_to_numpy
         self.model = model
-        faces = np.asarray(model.faces)
-        # the schema says counter-clockwise seen from outside; a mesh wound the other way
-        # (negative signed volume) is drawn with its faces reversed rather than inside out
-        if signed_volume(vertices, faces) < 0:
-            faces = faces[:, ::-1]
+        from bodycast.mesh import outward_faces
+        faces = outward_faces(vertices, model.faces)  # a mesh wound the other way is not drawn inside out
         self.mesh = polydata(vertices, faces, model.uv, normals)
         tex = texture_from_jpeg(model.texture_jpeg)
         kw = dict(texture=tex) if tex is not None and self.mesh.active_texture_coordinates is not None else dict(

@@ -45,23 +45,6 @@ def rays(intr: Intrinsics) -> np.ndarray:
     return np.stack([(u - intr.cx_px) / intr.fx_px, -(v - intr.cy_px) / intr.fy_px, np.ones_like(u)], -1)
 
 
-def _front_faces(verts: np.ndarray, faces: np.ndarray, intr: Intrinsics, near_m: float):
-    """Cull to camera-facing triangles in front of near_m; returns fid, pu, pv (T, 3), n (T, 3),
-    nd (T,) and the projected vertices pu_all, pv_all (N,)."""
-    V = np.asarray(verts, np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pu_all = intr.cx_px + intr.fx_px * V[:, 0] / V[:, 2]
-        pv_all = intr.cy_px - intr.fy_px * V[:, 1] / V[:, 2]
-    tri = V[faces]
-    a = tri[:, 0]
-    n = np.cross(tri[:, 1] - a, tri[:, 2] - a)
-    nd = np.einsum("fi,fi->f", n, a)
-    keep = (nd < 0) & (tri[:, :, 2].min(1) > near_m)
-    fid = np.nonzero(keep)[0].astype(np.int32)
-    fk = faces[fid]
-    return fid, pu_all[fk], pv_all[fk], np.ascontiguousarray(n[fid]), nd[fid], pu_all, pv_all
-
-
 class Rasterizer:
     """Compiled z-buffer for one camera, reusing its buffers between frames (not thread-safe)."""
 

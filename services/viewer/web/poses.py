@@ -2,7 +2,7 @@
 rotations, binary, <= 200 bytes (never per-vertex data: the page skins on the GPU).
 
 The rotations come from the same code as the desktop viewer's skinning
-(:func:`bodycast.pose.bone_matrices` with the model's bind rotations as ``rest``, exactly as
+(:func:`bodycast.bone_frames.bone_matrices` with the model's bind rotations as ``rest``, exactly as
 :meth:`services.viewer.animate.Skinner.matrices` calls it). The glTF the page loads
 (:mod:`bodycast.gltf`) has one joint node per influence, so a bone's world rotation ``R_j`` is
 reached by giving node ``j`` the local rotation ``R_parent(j)^T R_j`` (the root: ``R_0``) and
@@ -26,7 +26,7 @@ import struct
 
 import numpy as np
 
-from bodycast import pose
+from bodycast import bone_frames
 from bodycast.rotations import mat_to_quat
 from bodycast.skeleton import LEAVES, N_JOINTS, PARENTS
 
@@ -42,7 +42,7 @@ def local_rotations(frame: dict, bind_rotation_xyzw: np.ndarray) -> np.ndarray:
     """One skeleton frame (``position_m`` (25, 3) metres camera space, optional
     ``orientation_xyzw`` (25, 4) and ``has_orientation``) -> (25, 4) float64 xyzw rotation of each
     joint node relative to its parent node (the root: its world rotation), w >= 0."""
-    R = pose.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")),
+    R = bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")),
                            rest=bind_rotation_xyzw)
     Rp = R[np.maximum(PARENTS, 0).astype(np.int64)]
     Rp[0] = np.eye(3)

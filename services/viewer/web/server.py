@@ -583,10 +583,8 @@ def _glb_bytes(model) -> tuple[bytes, int]:
     import dataclasses
 
     from bodycast.gltf import write_glb
-    from bodycast.mesh import signed_volume
-    f = np.asarray(model.faces)
-    if len(f) and signed_volume(np.asarray(model.vertices_m, np.float64), f) < 0:
-        model = dataclasses.replace(model, faces=np.ascontiguousarray(f[:, ::-1]))
+    from bodycast.mesh import outward_faces
+    model = dataclasses.replace(model, faces=outward_faces(model.vertices_m, model.faces))
     return write_glb(model), int(model.scan_id)
 
 

@@ -1,11 +1,11 @@
-"""bodycast.pose: bone frames from joints (+ Kinect orientations) and skinning matrices."""
+"""bodycast.bone_frames: bone frames from joints (+ Kinect orientations) and skinning matrices."""
 import json
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bodycast import pose, rotations, skinning
+from bodycast import bone_frames, rotations, skinning
 from bodycast.skeleton import INDEX, LEAVES, N_JOINTS, PARENTS
 
 from helpers_data import KINECTRON, shared_data
@@ -47,13 +47,13 @@ def recording():
 
 def test_frames_are_rotations_with_y_along_the_bone(recording):
     P, Q = recording
-    R = pose.bone_matrices(P[:50], Q[:50], True)
+    R = bone_frames.bone_matrices(P[:50], Q[:50], True)
     assert R.shape == (50, 25, 3, 3)
     np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
     for j in range(N_JOINTS):
-        if pose.CHILD[j] >= 0:
-            d = P[:50, pose.CHILD[j]] - P[:50, j]
+        if bone_frames.CHILD[j] >= 0:
+            d = P[:50, bone_frames.CHILD[j]] - P[:50, j]
             d /= np.linalg.norm(d, axis=-1, keepdims=True)
             np.testing.assert_allclose(R[:, j, :, 1], d, atol=1e-9)
         else:
@@ -63,15 +63,15 @@ def test_frames_are_rotations_with_y_along_the_bone(recording):
 
 def test_batched_equals_per_frame_and_quats_unit(recording):
     P, Q = recording
-    qb = pose.bone_rotations(P[:20], Q[:20], True)
+    qb = bone_frames.bone_rotations(P[:20], Q[:20], True)
     for t in (0, 7, 19):
-        np.testing.assert_allclose(pose.bone_rotations(P[t], Q[t], True), qb[t], atol=1e-12)
+        np.testing.assert_allclose(bone_frames.bone_rotations(P[t], Q[t], True), qb[t], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(qb, axis=-1), 1.0, atol=1e-9)
     assert np.all(qb[..., 3] >= 0)
 
 
 def test_torso_frame_axes_point_left_up_forward():
-    R = pose.bone_matrices(a_pose())
+    R = bone_frames.bone_matrices(a_pose())
     # person faces the sensor: their left is -X, forward is -Z (towards the sensor)
     want = np.column_stack([[-1, 0, 0], [0, 1, 0], [0, 0, -1]])
     for j in (0, 1, 20):
@@ -82,8 +82,8 @@ def test_torso_frame_axes_point_left_up_forward():
 def test_identity_at_bind(recording, has_orientation):
     P, Q = recording
     for bind_p, bind_q in ((a_pose(), None), (P[100], Q[100])):
-        rot = pose.bone_rotations(bind_p, bind_q, has_orientation and bind_q is not None)
-        M = pose.skin_matrices(bind_p, rot, bind_p, rot)
+        rot = bone_frames.bone_rotations(bind_p, bind_q, has_orientation and bind_q is not None)
+        M = bone_frames.skin_matrices(bind_p, rot, bind_p, rot)
         np.testing.assert_allclose(M, np.broadcast_to(np.eye(4), (25, 4, 4)), atol=1e-12)
 
 
@@ -92,7 +92,7 @@ def test_rigid_motion_gives_one_transform_for_every_bone(recording, has_orientat
     P, Q = recording
     rng = np.random.default_rng(4)
     bind_p, bind_q = P[60], Q[60]
-    bind_r = pose.bone_rotations(bind_p, bind_q, has_orientation)
+    bind_r = bone_frames.bone_rotations(bind_p, bind_q, has_orientation)
     for _ in range(5):
         G = Rotation.from_rotvec(rng.normal(size=3) * 0.8)
         t = rng.normal(size=3) * 0.5
@@ -100,7 +100,7 @@ def test_rigid_motion_gives_one_transform_for_every_bone(recording, has_orientat
         q2 = (G * Rotation.from_quat(np.where(np.linalg.norm(bind_q, axis=1, keepdims=True) > 0, bind_q,
                                               [0, 0, 0, 1.0]))).as_quat()
         q2[np.linalg.norm(bind_q, axis=1) == 0] = 0  # leaves stay zero, as the SDK gives them
-        M = pose.skin_matrices(bind_p, bind_r, p2, pose.bone_rotations(p2, q2, has_orientation))
+        M = bone_frames.skin_matrices(bind_p, bind_r, p2, bone_frames.bone_rotations(p2, q2, has_orientation))
         want = np.eye(4)
         want[:3, :3], want[:3, 3] = G.as_matrix(), t
         np.testing.assert_allclose(M, np.broadcast_to(want, M.shape), atol=1e-9)
@@ -114,7 +114,7 @@ def test_rigid_motion_gives_one_transform_for_every_bone(recording, has_orientat
 
 def test_bent_elbow_rotates_the_forearm_frame_only():
     bind = a_pose()
-    R0 = pose.bone_matrices(bind)
+    R0 = bone_frames.bone_matrices(bind)
     for side in ("Left", "Right"):
         sh, el = I["Shoulder" + side], I["Elbow" + side]
         axis = R0[sh][:, 0]
@@ -124,7 +124,7 @@ def test_bent_elbow_rotates_the_forearm_frame_only():
             p = bind.copy()
             p[moved] = G.apply(bind[moved] - bind[el]) + bind[el]
             assert p[I["Wrist" + side], 2] < bind[I["Wrist" + side], 2]  # flexed forward (towards the sensor)
-            R = pose.bone_matrices(p)
+            R = bone_frames.bone_matrices(p)
             forearm = [el, *moved]
             for j in range(N_JOINTS):
                 if j in forearm:
@@ -136,14 +136,14 @@ def test_bent_elbow_rotates_the_forearm_frame_only():
 def test_hinge_gives_upper_arm_roll():
     """A bent elbow whose plane is rolled about the upper arm rolls the upper arm with it."""
     bind = a_pose()
-    R0 = pose.bone_matrices(bind)
+    R0 = bone_frames.bone_matrices(bind)
     sh, el = I["ShoulderLeft"], I["ElbowLeft"]
     below = [I[n] for n in ("WristLeft", "HandLeft", "HandTipLeft", "ThumbLeft")]
     p = bind.copy()
     p[below] = Rotation.from_rotvec(R0[sh][:, 0] * np.radians(90)).apply(bind[below] - bind[el]) + bind[el]
     roll = Rotation.from_rotvec(R0[sh][:, 1] * np.radians(40))
     p[below] = roll.apply(p[below] - bind[sh]) + bind[sh]
-    R = pose.bone_matrices(p)
+    R = bone_frames.bone_matrices(p)
     np.testing.assert_allclose(R[sh], roll.as_matrix() @ R0[sh], atol=1e-9)
 
 
@@ -152,7 +152,7 @@ def test_no_twist_jumps_over_the_real_recording(recording, has_orientation):
     """Twist change per frame (about the bone, after carrying the previous frame along the swing)
     stays small wherever the bone direction itself moves smoothly."""
     P, Q = recording
-    R = pose.bone_matrices(P, Q, has_orientation)
+    R = bone_frames.bone_matrices(P, Q, has_orientation)
     a, b = R[:-1], R[1:]
     carried = pose._swing(a[..., 1], b[..., 1]) @ a
     twist = np.degrees(np.abs(pose._twist_angle(b[..., 1], carried[..., 0], b[..., 0])))
@@ -176,13 +176,13 @@ def test_no_twist_jumps_over_the_real_recording(recording, has_orientation):
 def test_flipped_kinect_orientation_is_ignored(recording):
     P, Q = recording
     t = 120
-    base = pose.bone_matrices(P[t], Q[t], True)
+    base = bone_frames.bone_matrices(P[t], Q[t], True)
     q = Q[t].copy()
     flip = Rotation.from_rotvec([0, np.pi, 0])  # 180 degrees about the bone's own +Y: a pure roll flip
     for c in (1, 20, 5, 9, 13, 17):
         q[c] = (Rotation.from_quat(q[c]) * flip).as_quat()
-    R = pose.bone_matrices(P[t], q, True)
-    noq = pose.bone_matrices(P[t])
+    R = bone_frames.bone_matrices(P[t], q, True)
+    noq = bone_frames.bone_matrices(P[t])
     for j in (0, 1, 4, 8, 12, 16):
         # the flipped bone falls back to the neighbour-derived roll
         np.testing.assert_allclose(R[j], noq[j], atol=1e-6, err_msg=str(j))
@@ -191,10 +191,10 @@ def test_flipped_kinect_orientation_is_ignored(recording):
 
 def test_degenerate_bone_keeps_bind_rotation_relative_to_parent():
     bind = a_pose()
-    rest = pose.bone_rotations(bind)
+    rest = bone_frames.bone_rotations(bind)
     p = bind.copy()
     p[I["HandLeft"]] = p[I["WristLeft"]]  # zero-length wrist->hand bone
-    R = pose.bone_matrices(p, rest=rest)
+    R = bone_frames.bone_matrices(p, rest=rest)
     Rr = rotations.quat_to_mat(rest)
     wr, el = I["WristLeft"], I["ElbowLeft"]
     np.testing.assert_allclose(R[wr], R[el] @ Rr[el].T @ Rr[wr], atol=1e-9)
@@ -203,15 +203,15 @@ def test_degenerate_bone_keeps_bind_rotation_relative_to_parent():
 
 def test_skin_matrices_map_bind_joints_to_pose_joints(recording):
     P, Q = recording
-    rb = pose.bone_rotations(P[10], Q[10], True)
-    rp = pose.bone_rotations(P[200], Q[200], True)
-    M = pose.skin_matrices(P[10], rb, P[200], rp)
+    rb = bone_frames.bone_rotations(P[10], Q[10], True)
+    rp = bone_frames.bone_rotations(P[200], Q[200], True)
+    M = bone_frames.skin_matrices(P[10], rb, P[200], rp)
     assert M.shape == (25, 4, 4) and M.dtype == np.float64
     hom = np.concatenate([P[10], np.ones((25, 1))], 1)
     np.testing.assert_allclose(np.einsum("jab,jb->ja", M, hom)[:, :3], P[200], atol=1e-12)
     # a point one bone-length along bone j lands on the posed child joint
     for j in range(N_JOINTS):
-        c = pose.CHILD[j]
+        c = bone_frames.CHILD[j]
         if c >= 0:
             L = np.linalg.norm(P[10, c] - P[10, j])
             x = M[j] @ np.r_[P[10, j] + L * rotations.quat_to_mat(rb[j])[:, 1], 1]
@@ -224,7 +224,7 @@ def test_knee_hinge_gives_thigh_roll():
     bind = a_pose()
     hip, knee = I["HipLeft"], I["KneeLeft"]
     bind[knee] = (bind[hip] + bind[I["AnkleLeft"]]) / 2  # a straight leg
-    R0 = pose.bone_matrices(bind)
+    R0 = bone_frames.bone_matrices(bind)
     below = [I["AnkleLeft"], I["FootLeft"]]
     for ang in (np.radians(70), -np.radians(70)):
         p = bind.copy()
@@ -233,7 +233,7 @@ def test_knee_hinge_gives_thigh_roll():
             break
     else:
         raise AssertionError("no backward flexion found")
-    np.testing.assert_allclose(pose.bone_matrices(p)[hip], R0[hip], atol=1e-9)  # plain flexion: no roll
+    np.testing.assert_allclose(bone_frames.bone_matrices(p)[hip], R0[hip], atol=1e-9)  # plain flexion: no roll
     roll = Rotation.from_rotvec(R0[hip][:, 1] * np.radians(40))
     p[below] = roll.apply(p[below] - bind[hip]) + bind[hip]
-    np.testing.assert_allclose(pose.bone_matrices(p)[hip], roll.as_matrix() @ R0[hip], atol=1e-9)
+    np.testing.assert_allclose(bone_frames.bone_matrices(p)[hip], roll.as_matrix() @ R0[hip], atol=1e-9)
