@@ -13,6 +13,11 @@ Frames of every message: ``[topic, transport, body, *buffers]`` where ``transpor
   subscription messages give every publisher an exact subscriber count
   (:attr:`Publisher.subscribers`, :attr:`Publisher.has_subscribers`: is anyone listening?). The
   publisher must be serviced: :meth:`Bus.poll` does that.
+* Consumers and watchers: a subscription made with ``watch=True`` (the taps, ``bodycast topic
+  hz|bw|list``) subscribes to the empty prefix: it receives the same messages (one topic per
+  endpoint) but does not ask for the topic, so a producer that builds a topic only on demand
+  (registry ``on_demand``: the segmenter's scan.view) is not kept working by someone only
+  looking (:attr:`Publisher.consumers` counts the others, :attr:`Publisher.watchers` these).
 * Sequence gaps are counted per topic from ``tseq`` (a lower ``tseq`` = publisher restart).
 * ``latest_only`` subscriptions drain the socket on each poll and keep only the newest message
   (older ones counted as ``superseded``), for consumers slower than the topic's rate.
@@ -105,6 +110,16 @@ class Publisher:
     def has_subscribers(self) -> bool:
         return self.latch.has_subscribers
 
+    @property
+    def consumers(self) -> int:
+        """Live subscriptions that want the topic (not ``watch=True``): an on-demand topic is built for them."""
+        return max(0, self.latch.consumers)
+
+    @property
+    def watchers(self) -> int:
+        """Live ``watch=True`` subscriptions: they see what flows and ask for nothing."""
+        return self.latch.watchers
+
     def publish(self, fields: dict, seq: int, stamp_ns: int | None = None, frame_id: str = "") -> int:
         """Encode, validate and send one message; returns its serialized size in bytes."""
         hdr = codec.make_header(self.topic.schema, seq, time.time_ns() if stamp_ns is None else stamp_ns, frame_id)
@@ -138,7 +153,7 @@ class Publisher:
 
 class Subscription:
     def __init__(self, bus: "Bus", topic: str, endpoint: str | None = None, latest_only: bool = False,
-                 hwm: int | None = None, validate: bool = True, two_paths: bool = False):
+                 hwm: int | None = None, validate: bool = True, two_paths: bool = False, watch: bool = False):
         self.bus = bus
         self.topic = registry.load().topic(topic)
         self.name = topic
@@ -150,7 +165,10 @@ class Subscription:
         self.sock.setsockopt(zmq.LINGER, 0)
         if bus.hook:
             bus.hook(self.sock, "sub")
-        self.sock.setsockopt(zmq.SUBSCRIBE, topic.encode())
+        # watch: the empty prefix (this endpoint carries one topic), which the publisher's Latch
+        # counts as a watcher, not a consumer
+        self.watch = watch
+        self.sock.setsockopt(zmq.SUBSCRIBE, b"" if watch else topic.encode())
         self.endpoint = endpoint or registry.connect_endpoint(self.topic, bus.net)
         self.sock.connect(self.endpoint)
         self.monitor = self.sock.get_monitor_socket(  # see check_connection

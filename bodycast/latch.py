@@ -6,7 +6,11 @@
   (the socket is set to ``XPUB_VERBOSER``, so every unsubscribe is reported, a closed
   connection's included; plain ``XPUB_VERBOSE`` reports only the last one per prefix) and
   re-sends a latched topic's last message to each new subscriber, unchanged (same transport
-  ``tseq``), so subscribers that already had it skip it.
+  ``tseq``), so subscribers that already had it skip it. It tells *consumers* from *watchers*:
+  a subscription to exactly the topic's name wants the topic; one to a shorter prefix (the
+  empty one: "whatever this endpoint carries", ``bodycast.bus`` ``watch=True``, what taps use)
+  only looks at what flows. Both receive the same messages (one topic per endpoint); a producer
+  that builds a topic on demand (registry ``on_demand``) builds it for consumers only.
 * :func:`is_repeat` is that skip: a message is a repeat when its ``tseq`` equals the newest one
   seen (a latched re-send) or is older while stamped no later (the late copy of a message that
   also came over a faster path; a restarted publisher counts from 1 again but stamps later).
@@ -36,11 +40,17 @@ class Latch:
         self.latched = latched
         self.last: Frames | None = None
         self.subscribers = 0  # live subscriptions whose prefix matches the topic
+        self.watchers = 0  # of those, the ones to a shorter prefix than the topic (taps)
         self.resent = 0
 
     @property
     def has_subscribers(self) -> bool:
         return self.subscribers > 0
+
+    @property
+    def consumers(self) -> int:
+        """Live subscriptions to exactly the topic: the ones that want it built."""
+        return self.subscribers - self.watchers
 
     def keep(self, frames: Frames) -> None:
         """Remember a sent message (latched topics only)."""
@@ -51,13 +61,16 @@ class Latch:
         """Count one subscription message; the frames to re-send now, or None."""
         if not self.topic.startswith(ev[1:]):
             return None
+        watch = ev[1:] != self.topic
         if ev[:1] == b"\x01":
             self.subscribers += 1
+            self.watchers += watch
             if self.last is not None:
                 self.resent += 1
                 return self.last
         elif ev[:1] == b"\x00":
             self.subscribers = max(0, self.subscribers - 1)
+            self.watchers = max(0, self.watchers - watch)
         return None
 
     def service(self, send: Callable[[Frames], None], on_subscribe: Callable[[bytes], None] | None = None) -> None:

@@ -30,6 +30,7 @@ class Topic:
     doc: str = ""
     alt_port: int = 0  # a second endpoint carrying the same frames (0 = none)
     stand_in: str = ""  # a service that may publish it instead of `publisher`, same port and host
+    on_demand: bool = False  # built only while a consumer subscribes (taps only watch: bodycast.latch)
 
     @property
     def endpoint(self) -> str:

@@ -16,8 +16,13 @@ The tap is one more receiver (Runtime ``tap``): it subscribes to every registry 
   as it goes, without the footer index: ``rerun rrd optimize`` adds one): the same content as
   Rerun entities (:mod:`bodycast.rerun_map`) on the ``sensor_time`` timeline.
 
-Not disturbing the system: publishers never wait for a subscriber (ZeroMQ PUB drops at the
-high-water mark), so a tap that stalls or dies costs the pipeline nothing. With Foxglove or Rerun
+Not disturbing the system: the tap only *watches* (``watch=True`` subscriptions, the empty
+prefix, :mod:`bodycast.latch`): it sees every message that flows but asks for nothing, so a topic
+built on demand (registry ``on_demand``: the segmenter meshes scan.view only for a consumer such
+as the viewer's compare mode) is not built for the tap. ``--demand TOPIC`` makes the tap a
+consumer of those topics (then the segmenter meshes at 30 Hz for it). Publishers never wait for a
+subscriber (ZeroMQ PUB drops at the high-water mark), so a tap that stalls or dies costs the
+pipeline nothing. With Foxglove or Rerun
 on, the large per-frame topics (images, scan views, truth) are subscribed ``latest_only``: when
 the tap falls behind it takes the newest and counts the ones it skipped (``superseded``); meshes
 are limited to ``--mesh-hz`` per stream (``skipped.mesh_rate``); image and mesh topics nobody
@@ -76,6 +81,9 @@ def add_arguments(p):
                    help="Foxglove / Rerun: meshes per second per mesh stream (0 = all)")
     p.add_argument("--addr", default="127.0.0.1", help="address to serve on (0.0.0.0 in containers)")
     p.add_argument("--topics", nargs="+", metavar="T", help="topics to tap, apart or in one argument split by spaces or commas (default: all)")
+    p.add_argument("--demand", nargs="+", metavar="T", default=[],
+                   help="topics the tap asks for, as a consumer: an on-demand topic (scan.view) is built for it "
+                        "(default: none, the tap only watches what flows)")
     config.add_flags(p, SETTINGS)
 
 
@@ -225,6 +233,8 @@ def run(args) -> int:
     cfg = config.load(SETTINGS, args)
     reg = registry.load()
     topics = words(args.topics) or list(reg.topics)
+    demand = words(args.demand)
+    topics += [t for t in demand if t not in topics]
     bad = [t for t in topics if t not in reg.topics]
     if bad:
         print(f"bodycast tap: unknown topic(s) {', '.join(bad)}", file=sys.stderr)
@@ -251,7 +261,8 @@ def run(args) -> int:
     outputs = [o for o in (fox, rer) if o is not None]
 
     def status() -> dict:
-        d = {"superseded": {t: st.superseded for t, st in rt.bus.stats.items() if st.superseded}}
+        d = {"superseded": {t: st.superseded for t, st in rt.bus.stats.items() if st.superseded},
+             "demand": demand}
         if metrics is not None:
             d["metrics"] = f"http://{args.addr}:{args.prometheus}/metrics"
         if fox is not None:
@@ -261,7 +272,7 @@ def run(args) -> int:
         return d
     rt.status_fn = status
     for t in topics:
-        rt.bus.subscribe(t, latest_only=bool(outputs) and t in HEAVY)
+        rt.bus.subscribe(t, latest_only=bool(outputs) and t in HEAVY, watch=t not in demand)
     if metrics is not None:
         for t in topics:  # every topic shows up at 0 before its first message
             metrics.messages.labels(t)
@@ -270,6 +281,10 @@ def run(args) -> int:
     where = ([f"http://{args.addr}:{args.prometheus}/metrics"] if metrics else []) + \
         ([fox.url] if fox else []) + (rer.where if rer else [])
     print(f"tap: serving {', '.join(where)} for {len(topics)} topics", file=sys.stderr, flush=True)
+    watched = [t for t in topics if reg.topics[t].on_demand and t not in demand]
+    if watched:
+        print(f"tap: {', '.join(watched)} only watched: built only for a consumer (--demand {watched[0]} asks for it)",
+              file=sys.stderr, flush=True)
     try:
         while rt.running:
             msgs = rt.bus.poll(100)

@@ -11,6 +11,12 @@ Like ``ros2 topic``. Sizes are the serialized bytes of all frames that crossed t
   ``--count N`` (windows) end it, ``--json`` prints one JSON object per line.
 * ``echo TOPIC``: header and fields of each message (arrays as dtype, shape, min, max; bytes as
   their length). ``--once`` exits after one message, ``--timeout S`` gives up (exit 1).
+
+``list``, ``hz`` and ``bw`` only *watch* (``watch=True`` subscriptions, :mod:`bodycast.latch`):
+they measure what flows and ask for nothing, so a topic built on demand (registry ``on_demand``:
+scan.view, meshed only for a consumer) is not built for them; ``hz|bw --demand`` subscribes as
+a consumer, to measure what its producer makes when asked. ``echo`` is a consumer: it wants a
+message.
 """
 from __future__ import annotations
 
@@ -42,6 +48,8 @@ def add_arguments(p):
         sp.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds")
         sp.add_argument("--count", type=int, default=0, metavar="N", help="stop after N windows")
         sp.add_argument("--json", action="store_true", help="one JSON object per window")
+        sp.add_argument("--demand", action="store_true",
+                        help="subscribe as a consumer: an on-demand topic (scan.view) is built for this command")
     ep = sub.add_parser("echo", help="print messages of one topic",
                         description="Header and fields of each message (arrays as dtype/shape/min/max, bytes as "
                                     f"their length). {note}")
@@ -110,8 +118,11 @@ def measure(args, kind: str) -> int:
     if args.topic not in reg.topics:
         print(f"bodycast topic {kind}: unknown topic {args.topic!r}", file=sys.stderr)
         return 2
+    if reg.topics[args.topic].on_demand and not args.demand:
+        print(f"{args.topic} is built on demand and this only watches: it counts what flows "
+              "(--demand asks for it)", file=sys.stderr, flush=True)
     bus = Bus("topic", net=args.net)
-    sub = bus.subscribe(args.topic, validate=False)
+    sub = bus.subscribe(args.topic, validate=False, watch=not args.demand)
     start = time.monotonic()
     windows = 0
     prev_t = None
@@ -146,7 +157,7 @@ def measure(args, kind: str) -> int:
 def list_topics(args) -> int:
     reg = registry.load()
     bus = Bus("topic", net=args.net)
-    subs = {name: bus.subscribe(name, validate=False) for name in reg.topics}
+    subs = {name: bus.subscribe(name, validate=False, watch=True) for name in reg.topics}
     times: dict[str, list[float]] = {name: [] for name in reg.topics}
     end = time.monotonic() + args.probe
     while (left := end - time.monotonic()) > 0:

@@ -14,6 +14,7 @@ from bodycast import codec, mcapio
 from bodycast.bus import Bus
 from bodycast.service import health_check
 from helpers_bus import port_offset, run, start, wait_subscribers
+from helpers_metrics import scrape, start_tap, stop, val
 from segmenter_data import session_frames, source
 
 OFFSET = port_offset()
@@ -163,13 +164,14 @@ def _health_until(pred, timeout_s: float = 20.0) -> dict:
         time.sleep(0.2)
 
 
-def test_idle_after_the_capture_until_a_scan_view_subscriber_or_capture_reset(recording, env):
-    """After the automatic capture nobody needs a view (no scan.view subscriber): the segmenter
-    stops meshing (its view counter stops rising); a manual capture, a subscriber or `capture
-    reset` bring it back."""
+def test_idle_after_the_capture_while_a_tap_watches_until_a_consumer_or_capture_reset(recording, env):
+    """After the automatic capture nobody needs a view: the segmenter stops meshing (its view
+    counter stops rising). A tap attached (``bodycast tap --prometheus``, every topic) only watches:
+    the segmenter stays idle (health counts the watcher) and the tap still counts the topics that
+    flow. A manual capture, a real scan.view consumer or `capture reset` bring meshing back."""
     seg = start(["segmenter"], OFFSET)
     bus = Bus("test")
-    rep = None
+    rep = tap = None
     try:
         bus.subscribe("scan.capture")  # the rigger's input only: nothing subscribes scan.view
         h = _health_until(lambda h: True, 30)
@@ -179,11 +181,20 @@ def test_idle_after_the_capture_until_a_scan_view_subscriber_or_capture_reset(re
         _collect(bus, time.monotonic() + 60, [], caps, stop=lambda: caps)
         assert caps and caps[0]["mode"] == "auto"
         h = _health_until(lambda h: h["state"] == "idle")
-        assert h["state_why"] == "captured; no scan.view subscriber" and h["view_subscribers"] == 0
+        assert h["state_why"] == "captured; no scan.view consumer" and h["view_consumers"] == 0, h
+
+        # a tap on every topic: a watcher, not a consumer
+        tap, port = start_tap([], OFFSET)
+        h = _health_until(lambda h: h["view_watchers"] >= 1)
+        assert h["state"] == "idle" and h["view_consumers"] == 0, h
         views, idle = h["segmenter"]["views"], h["frames_idle"]
+        depth0 = val(scrape(port), "bodycast_topic_messages_total", topic="sensor.depth")
         time.sleep(1.5)  # frames keep arriving (the replay loops)
         h = health_check("segmenter", 2.0)
-        assert h["segmenter"]["views"] == views and h["frames_idle"] > idle, h
+        assert h["state"] == "idle" and h["segmenter"]["views"] == views and h["frames_idle"] > idle, h
+        m = scrape(port)
+        assert val(m, "bodycast_topic_messages_total", topic="sensor.depth") > depth0  # it counts what flows
+        assert val(m, "bodycast_topic_messages_total", topic="scan.view") == 0  # and nothing is built for it
 
         # a manual front while idle waits for a fresh view, then publishes (with the auto back)
         r = run(["capture", "front", "--json"], OFFSET)
@@ -194,19 +205,27 @@ def test_idle_after_the_capture_until_a_scan_view_subscriber_or_capture_reset(re
         assert h["segmenter"]["views"] > views
         views = h["segmenter"]["views"]
 
-        # a scan.view subscriber brings meshing back, for as long as it listens
+        # a real consumer (the viewer's compare mode subscribes scan.view) brings meshing back, for
+        # as long as it listens; the tap counts those views too
         viewer = Bus("viewer")
         got = []
         try:
-            viewer.subscribe("scan.view")
+            viewer.subscribe("scan.view", latest_only=True)
             _collect(viewer, time.monotonic() + 10, got, [], stop=lambda: got)
             h = health_check("segmenter", 2.0)
         finally:
             viewer.close()
-        assert got and h["state"] == "meshing" and h["state_why"] == "scan.view subscribed", h
-        assert h["view_subscribers"] == 1 and h["segmenter"]["views"] > views
+        assert got and h["state"] == "meshing" and h["state_why"] == "scan.view consumer subscribed", h
+        assert h["view_consumers"] == 1 and h["view_watchers"] >= 1 and h["segmenter"]["views"] > views, h
         h = _health_until(lambda h: h["state"] == "idle")
+        assert h["view_watchers"] >= 1, h  # the tap is still there: idle all the same
         views = h["segmenter"]["views"]
+        end = time.monotonic() + 20
+        while not val(m := scrape(port), "bodycast_topic_messages_total", topic="scan.view"):
+            assert time.monotonic() < end, m
+            time.sleep(0.2)
+        err, tap = stop(tap), None
+        assert "scan.view only watched" in err
 
         # reset re-arms the automatic capture: meshing again
         assert run(["capture", "reset"], OFFSET).returncode == 0
@@ -214,10 +233,10 @@ def test_idle_after_the_capture_until_a_scan_view_subscriber_or_capture_reset(re
         assert h["state"] == "meshing" and h["state_why"].startswith("auto capture searching"), h
     finally:
         bus.close()
-        for p in (rep, seg):
+        for p in (tap, rep, seg):
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGTERM)
-        for p in (rep, seg):
+        for p in (tap, rep, seg):
             if p is not None:
                 try:
                     p.wait(10)

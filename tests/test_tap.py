@@ -1,57 +1,27 @@
-"""``bodycast tap --prometheus PORT``: scrape /metrics over HTTP; counters match what was sent."""
+"""``bodycast tap --prometheus PORT``: scrape /metrics over HTTP; counters match what was sent; the
+tap only watches (the producer sees a watcher, not a consumer) unless ``--demand`` names the topic."""
 from __future__ import annotations
 
-import signal
-import socket
+import json
 import time
-import urllib.request
 
 import msgpack
 import pytest
-from prometheus_client.parser import text_string_to_metric_families
 
 import helpers_bus as h
+from helpers_metrics import scrape, start_tap, stop, val
 from bodycast import registry
 from bodycast.bus import Bus
 
 OFFSET = h.port_offset()
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def scrape(port: int) -> dict:
-    """{(name, frozenset(labels)): value} of every sample."""
-    text = urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5).read().decode()
-    return {(s.name, frozenset(s.labels.items())): s.value
-            for fam in text_string_to_metric_families(text) for s in fam.samples}
-
-
-def val(m, name, **labels):
-    return m.get((name, frozenset(labels.items())))
+OFFSET_2 = next(o for o in iter(h.port_offset, None) if o != OFFSET)  # taps beside the module's one
 
 
 @pytest.fixture(scope="module")
 def tap():
-    port = free_port()
-    proc = h.start(["tap", "--prometheus", str(port), "--topics", "net.skeleton", "sensor.bodies"], OFFSET)
-    end = time.monotonic() + 15
-    while True:
-        try:
-            scrape(port)
-            break
-        except OSError:
-            if time.monotonic() > end or proc.poll() is not None:
-                proc.kill()
-                pytest.fail(f"tap did not serve /metrics: {proc.communicate()[1][-2000:]}")
-            time.sleep(0.1)
+    proc, port = start_tap(["--topics", "net.skeleton", "sensor.bodies"], OFFSET)
     yield proc, port
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=10)
-    assert proc.returncode == 0 and "Traceback" not in err
+    stop(proc)
 
 
 def test_counters_match_what_was_sent(tap):
@@ -98,3 +68,48 @@ def test_counters_match_what_was_sent(tap):
 def test_tap_answers_health(tap):
     r = h.run(["health", "tap", "--json"], OFFSET)
     assert r.returncode == 0 and '"service": "tap"' in r.stdout
+
+
+def _wait(bus, pred, what: str, timeout_s: float = 20.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not pred():
+        assert time.monotonic() < end, what
+        bus.poll(20)
+
+
+def test_the_tap_only_watches_unless_it_demands():
+    """A tap subscribes to the empty prefix: the publisher (its XPUB's subscription messages,
+    bodycast.latch) counts a watcher, no consumer, so an on-demand topic is not built for it, and
+    the tap still counts every message that flows; ``--demand scan.view`` makes it a consumer."""
+    bus = Bus("segmenter")
+    ep = f"tcp://127.0.0.1:{registry.load().topic('scan.view').port + OFFSET_2}"
+    pub = bus.publisher("scan.view", endpoint=ep)
+    try:
+        proc, port = start_tap(["--topics", "scan.view"], OFFSET_2)
+        try:
+            _wait(bus, lambda: pub.subscribers == 1, "the tap never subscribed")
+            assert (pub.consumers, pub.watchers) == (0, 1)
+            for i in range(5):
+                pub.publish(h.sample("scan_view"), seq=i)
+            end = time.monotonic() + 20
+            while val(m := scrape(port), "bodycast_topic_messages_total", topic="scan.view") < 5:
+                assert time.monotonic() < end, m
+                bus.poll(50)
+        finally:
+            err = stop(proc)
+        assert "scan.view only watched" in err
+        _wait(bus, lambda: pub.subscribers == 0, "the tap's unsubscribe never came")
+        assert (pub.consumers, pub.watchers) == (0, 0)
+
+        proc, port = start_tap(["--topics", "sensor.bodies", "--demand", "scan.view"], OFFSET_2)
+        try:
+            _wait(bus, lambda: pub.subscribers == 1, "the demanding tap never subscribed")
+            assert (pub.consumers, pub.watchers) == (1, 0)
+            r = h.run(["health", "tap", "--json"], OFFSET_2)
+            assert r.returncode == 0 and json.loads(r.stdout)["demand"] == ["scan.view"], r.stdout
+        finally:
+            stop(proc)
+        _wait(bus, lambda: pub.subscribers == 0, "the demanding tap's unsubscribe never came")
+        assert pub.consumers == 0
+    finally:
+        bus.close()

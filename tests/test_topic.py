@@ -125,3 +125,32 @@ def test_echo_once(sensor):
     assert r.returncode == 1 and "no scan.body message" in r.stderr
     r = h.run(["topic", "hz", "no.such.topic", "--count", "1"], OFFSET)
     assert r.returncode == 2
+
+
+def test_hz_only_watches_an_on_demand_topic_unless_asked():
+    """``topic hz scan.view`` subscribes as a watcher (the producer sees no consumer: it would not
+    mesh for it) and still measures what flows; ``--demand`` subscribes as a consumer."""
+    bus = Bus("segmenter")
+    pub = bus.publisher("scan.view", endpoint=f"tcp://127.0.0.1:{registry.load().topic('scan.view').port + OFFSET}")
+    try:
+        for demand, want in (([], (0, 1)), (["--demand"], (1, 0))):
+            p = h.start(["topic", "hz", "scan.view", "--window", "0.5", "--duration", "60", "--json", *demand], OFFSET)
+            try:
+                h.wait_subscribers(bus, pub, timeout_s=30)  # a cold start on a busy machine takes seconds
+                assert (pub.consumers, pub.watchers) == want
+                t0 = time.monotonic()
+                for i in range(20):
+                    h.sleep_until(t0 + i / 20, bus)
+                    pub.publish(h.sample("scan_view"), seq=i)
+                h.sleep_until(time.monotonic() + 1.2, bus)  # two more windows: the last messages are counted
+            finally:
+                p.terminate()
+                out, err = p.communicate(timeout=20)
+            assert sum(json.loads(ln)["messages"] for ln in out.splitlines()) == 20, out + err
+            assert ("built on demand and this only watches" in err) == (not demand), err
+            end = time.monotonic() + 10
+            while pub.subscribers:
+                assert time.monotonic() < end, "hz's unsubscribe never came"
+                bus.poll(20)
+    finally:
+        bus.close()

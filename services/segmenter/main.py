@@ -4,9 +4,9 @@ Subscribes sensor.depth, sensor.body_index, sensor.color, sensor.bodies (paired 
 pairing.py) and sensor.calibration (latched); publishes scan.view per frame and scan.capture
 (latched) when a front and a back view are chosen (automatically or by ``bodycast capture``,
 answered on the control socket, control.py; outputs.py publishes). It meshes only while
-something needs a view (activity.py: a capture pending, or a scan.view subscriber) and idles
-otherwise; health says which and why (``state``, ``state_why``). Frames without a view are
-counted in the health report under ``drops`` -> ``scan.view`` -> reason (pipeline.py lists them).
+something needs a view (activity.py: a capture pending, or a scan.view consumer; a tap only
+watches) and idles otherwise; health says which and why (``state``, ``state_why``). Frames
+without a view are counted in the health report under ``drops`` -> ``scan.view`` -> reason (pipeline.py lists them).
 """
 from __future__ import annotations
 
@@ -89,7 +89,8 @@ def run(args) -> int:
                     out.calibration(seg, m)
                 else:
                     ready.extend(pairer.add_message(m))
-            if not activity.update(seg, ctl.waiting is not None, out.view.subscribers, time.monotonic()):
+            if not activity.update(seg, ctl.waiting is not None, out.view.consumers, time.monotonic(),
+                                   out.view.watchers):
                 activity.skip(len(ready))  # nobody needs a view: pair (cheap), build nothing
                 ready = []
             if len(ready) > cfg.max_backlog:
