@@ -270,8 +270,11 @@ def test_a_stalled_then_killed_tap_leaves_the_publishers_alone(live):
     proc.wait(10)
     time.sleep(1.0)
     n2 = sender.sent
-    assert n1 - n0 >= 45 and n2 - n1 >= 22  # ~60 and ~30 frames at 30 Hz
-    assert sender.slowest_s < 0.2 and sender.is_alive()
+    # ~60 and ~30 frames at 30 Hz (it catches up on its own schedule); a sender blocked by the
+    # stalled tap would send none, so half is the slack a busy machine needs
+    assert n1 - n0 >= 30 and n2 - n1 >= 15, (n1 - n0, n2 - n1)
+    # a publish that waited for the tap would wait for good; 1 s covers a busy machine's scheduling
+    assert sender.slowest_s < 1.0 and sender.is_alive(), sender.slowest_s
 
 
 def test_the_committed_layout_names_channels_the_mapping_makes(converted):

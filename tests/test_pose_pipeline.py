@@ -62,7 +62,8 @@ def test_a_scan_and_animated_skeleton_frames_from_colour_and_depth_alone(tmp_pat
                         frames.append(d)
                         after_scan += bool(scans)
             dead = [n for n, p in procs.items() if p.poll() is not None]
-        health = {n: service.health_check(n, timeout_s=1) or {} for n in ("sensor", "pose", "segmenter", "rigger")}
+        # a service busy with a frame on a loaded machine may take seconds to answer
+        health = {n: service.health_check(n, timeout_s=5) or {} for n in ("sensor", "pose", "segmenter", "rigger")}
     finally:
         rx.close()
         for p in procs.values():

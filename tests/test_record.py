@@ -89,7 +89,8 @@ def test_sigint_also_finishes_the_file(tmp_path):
 def test_record_duration_and_unknown_topic(tmp_path):
     t = time.monotonic()
     r = h.run(["record", "-o", str(tmp_path / "d.mcap"), "--duration", "0.5"], OFFSET)
-    assert r.returncode == 0 and time.monotonic() - t < 10
+    # --duration ends it: 0.5 s plus a cold start, which a busy 2-core machine stretches to seconds
+    assert r.returncode == 0 and time.monotonic() - t < 25
     assert "record: 0 messages" in r.stderr
     info = h.run(["info", str(tmp_path / "d.mcap"), "--json"], OFFSET)
     assert json.loads(info.stdout)["truncated"] is False

@@ -83,7 +83,9 @@ def test_live_synthetic_publishes_every_topic_at_30_hz(offset):
         dt = np.diff([m.header["stamp_ns"] for m in ms]) / 1e9
         assert abs(np.median(dt) - 1 / 30) < 0.002, (t, np.median(dt))  # 30 Hz stamps
         span = (ms[-1].recv_wall_ns - ms[0].recv_wall_ns) / 1e9
-        assert 25 < (len(ms) - 1) / span < 35, (t, len(ms), span)  # arrives at ~30 Hz
+        # paced at ~30 Hz, not sent as fast as the cache reads (hundreds of Hz); the lower bound is
+        # a busy machine's slack (a loaded renderer falls behind), the rate itself is the sensor bench's
+        assert 15 < (len(ms) - 1) / span < 40, (t, len(ms), span)
     # every topic of one instant shares seq and stamp
     by_seq = {}
     for t in TOPICS[1:]:
@@ -125,7 +127,8 @@ def test_record_is_cached_and_replayable(offset, tmp_path):
     t0 = time.monotonic()
     r2 = run(args, offset, timeout=60)
     assert r2.returncode == 0 and "kept" in r2.stderr
-    assert out.stat().st_mtime_ns == mtime and time.monotonic() - t0 < 10
+    # kept, not rebuilt (a rebuild renders for minutes); a cold CLI start on a busy machine takes seconds
+    assert out.stat().st_mtime_ns == mtime and time.monotonic() - t0 < 30
     # other settings -> a new recording
     r3 = run(args[:-1] + ["--no-color"], offset, timeout=120)
     assert r3.returncode == 0 and "kept" not in r3.stderr and out.stat().st_mtime_ns != mtime

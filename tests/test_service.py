@@ -21,10 +21,11 @@ def test_health_answers_with_status_and_stale_inputs():
     import threading
     rt = Runtime("segmenter", health=True)
     rt.bus.subscribe("sensor.depth")
-    t = threading.Thread(target=lambda: [rt.bus.poll(20) for _ in range(100) if rt.running])
+    # polls until stopped (at most ~20 s), so a slow health answer on a busy machine still finds it serving
+    t = threading.Thread(target=lambda: [rt.bus.poll(20) for _ in range(1000) if rt.running])
     t.start()
     try:
-        st = health_check("segmenter", timeout_s=2)
+        st = health_check("segmenter", timeout_s=10)
     finally:
         rt.stop()
         t.join()
@@ -51,7 +52,7 @@ def test_sigterm_ends_the_loop_and_runs_cleanup(tmp_path):
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env=dict(os.environ))
     assert p.stdout.readline().strip() == "ready"
-    assert health_check("rigger", timeout_s=3)["ok"]
+    assert health_check("rigger", timeout_s=10)["ok"]
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=10) == 0
     assert flag.read_text() == "ok"

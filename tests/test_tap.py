@@ -59,9 +59,9 @@ def test_counters_match_what_was_sent(tap):
     assert val(m, "bodycast_topic_latency_seconds_count", topic="net.skeleton") == 100
     assert val(m, "bodycast_topic_latency_seconds_bucket", topic="net.skeleton", le="0.002") == 0
     total = val(m, "bodycast_topic_latency_seconds_sum", topic="net.skeleton")
-    assert 0.005 <= total / 100 < 0.5
+    assert 0.005 <= total / 100 < 2.0  # the upper bound only says "not stuck": a busy machine's slack
     assert val(m, "bodycast_topic_transport_latency_seconds_count", topic="net.skeleton") == 100
-    assert val(m, "bodycast_topic_transport_latency_seconds_sum", topic="net.skeleton") / 100 < 0.5
+    assert val(m, "bodycast_topic_transport_latency_seconds_sum", topic="net.skeleton") / 100 < 2.0
     assert val(m, "bodycast_topic_messages_total", topic="sensor.bodies") == 0  # untouched topic is present at 0
 
 

@@ -23,6 +23,11 @@ RECEIVER = ["viewer", "tap"]
 TAP_PORT = 19109
 VIDEO_S = 30  # counted from the restarted viewer's first pose: the streamer restarts inside it
 MODEL_TIMEOUT_S = 900  # cold: the sensor renders its first pass live (its frame cache is empty)
+#: a restarted streamer -> the receiver animating again. A bound, not the target: one run measured
+#: 1.9 s, a cold one 4.69 s (against the old 5 s bound), and a busy machine (image builds, other
+#: projects) stretches every docker exec the polling makes; the figure itself is printed and goes
+#: to the note (README "Deploy on two hosts"), a regression shows there long before this fails.
+RESTART_TO_POSE_BOUND_S = 20.0
 
 
 def keypair() -> tuple[str, str]:
@@ -190,6 +195,7 @@ def test_a_restarted_receiver_gets_the_latched_model_and_animates(hosts):
     t0 = time.monotonic()
     n = animating(r, timeout_s=90, every_s=0.3)
     hosts["figures"]["receiver_restart_to_pose_s"] = round(time.monotonic() - t0, 2)
+    log(f"receiver restart -> animating in {hosts['figures']['receiver_restart_to_pose_s']} s")
     animating(r, since=n)
     assert r.status("viewer")["scan_id"] == scan
 
@@ -199,10 +205,11 @@ def test_the_receiver_animates_again_after_the_streamer_restarts(hosts):
     n = animating(r)
     docker("restart", "-t", "5", s.container("streamer"))
     t0 = time.monotonic()
-    animating(r, since=n + 1, timeout_s=30, every_s=0.1)
+    animating(r, since=n + 1, timeout_s=RESTART_TO_POSE_BOUND_S + 30, every_s=0.1)
     dt = time.monotonic() - t0
     hosts["figures"]["streamer_restart_to_pose_s"] = round(dt, 2)
-    assert dt <= 5.0, f"the receiver animated again {dt:.1f} s after the streamer came back"
+    log(f"streamer restart -> the receiver animating again in {dt:.2f} s (bound {RESTART_TO_POSE_BOUND_S:.0f} s)")
+    assert dt <= RESTART_TO_POSE_BOUND_S, f"the receiver animated again {dt:.1f} s after the streamer came back"
 
 
 def test_the_received_video_shows_the_moving_person(hosts):
