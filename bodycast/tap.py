@@ -22,14 +22,13 @@ built on demand (registry ``on_demand``: the segmenter meshes scan.view only for
 as the viewer's compare mode) is not built for the tap. ``--demand TOPIC`` makes the tap a
 consumer of those topics (then the segmenter meshes at 30 Hz for it). Publishers never wait for a
 subscriber (ZeroMQ PUB drops at the high-water mark), so a tap that stalls or dies costs the
-pipeline nothing. With Foxglove or Rerun
-on, the large per-frame topics (images, scan views, truth) are subscribed ``latest_only``: when
-the tap falls behind it takes the newest and counts the ones it skipped (``superseded``); meshes
-are limited to ``--mesh-hz`` per stream (``skipped.mesh_rate``); image and mesh topics nobody
-has subscribed to in Foxglove are not converted for it (``skipped.no_subscriber``); a message
-that does not convert is a counted drop (``unmappable``). ``bodycast health tap --json`` shows
-all of it per topic; Foxglove's own per-client queue drops the oldest message for a client that
-reads too slowly.
+pipeline nothing. With Foxglove or Rerun on, the large per-frame topics (images, scan views,
+truth) are subscribed ``latest_only``: when the tap falls behind it takes the newest and counts
+the ones it skipped (``superseded``); meshes are limited to ``--mesh-hz`` per stream
+(``skipped.mesh_rate``); image and mesh topics nobody has subscribed to in Foxglove are not
+converted for it (``skipped.no_subscriber``); a message that does not convert is a counted drop
+(``unmappable``). ``bodycast health tap --json`` shows all of it per topic; Foxglove's own
+per-client queue drops the oldest message for a client that reads too slowly.
 
 Prometheus metrics, all labelled ``topic`` (sizes are serialized bytes that crossed the socket):
 
