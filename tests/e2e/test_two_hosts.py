@@ -21,7 +21,9 @@ OUT = ROOT / "out" / "e2e"
 SENDER = ["sensor", "segmenter", "rigger", "streamer"]
 RECEIVER = ["viewer", "tap"]
 TAP_PORT = 19109
-VIDEO_S = 30  # counted from the restarted viewer's first pose: the streamer restarts inside it
+# counted from the restarted viewer's first pose: the streamer restarts inside it, and the video
+# outlasts even a restart at RESTART_TO_POSE_BOUND_S (the viewer exits when its video ends)
+VIDEO_S = 45
 MODEL_TIMEOUT_S = 900  # cold: the sensor renders its first pass live (its frame cache is empty)
 #: a restarted streamer -> the receiver animating again. A bound, not the target: one run measured
 #: 1.9 s, a cold one 4.69 s (against the old 5 s bound), and a busy machine (image builds, other
