@@ -3,10 +3,13 @@
 A top-level package above the services: a benchmark measures the floor (``bodycast``) and the
 services and may import both, never the CLI; the CLI knows it only by module name (``bodycast
 bench`` dispatches here). Each benchmark module has ``add_arguments(parser)`` and ``run(args) -> int``;
-``--json`` prints one JSON object (:mod:`benchmarks.output`). Run one as
+``--json`` prints one JSON object (:mod:`benchmarks.lib.output`). Run one as
 ``bodycast bench NAME [options]``.
-``benchmarks.probe`` holds the stand-in ends (sensor, rigger, receivers) that benchmarks and tests
-spawn as ``python -m benchmarks.probe ROLE``.
+
+Layout: every module here is one command named in :data:`BENCHES` (``report`` is a package:
+runner, tables, plots, markdown, writer); what they share is in :mod:`benchmarks.lib`, among it
+``benchmarks.lib.probe``, the stand-in ends (sensor, rigger, receivers) that benchmarks and tests
+spawn as ``python -m benchmarks.lib.probe ROLE``.
 """
 from __future__ import annotations
 
@@ -30,7 +33,8 @@ BENCHES = {
     "fidelity": "the moving body at the receiver against the ground truth: surface error, silhouette IoU, per part",
     "scan": "body scan bytes on net.scan, processing time and capture to first animated pose on loopback",
     "baselines": "the thesis's wire formats, float32+zstd, VMC/OSC, raw Kinect, Mekuria, Draco, beside ours",
-    "report": "every benchmark beside the thesis's tables: report.md, report.json and plots",
+    "report": "bus bandwidth, scan, baselines, skeleton, latency and fidelity beside the thesis's tables: "
+              "report.md, report.json and plots (the others run alone: bench report --help says why)",
     "pose": "the pose service's skeleton from colour and depth against the synthetic truth: joint error, jitter, ms per frame",
 }
 

@@ -7,7 +7,7 @@ real Kinect v2 kinectron recording, else FILE):
 * ``thesis_frame``: the thesis's skeleton frame re-implemented from its description — 25 joint
   positions (Vector3), 25 joint rotations (Quaternion), 25 bone positions, 25 bone rotations, all
   float32: ``numbers_bytes`` = 1,400 — in .NET-BinaryFormatter-like framing
-  (:mod:`benchmarks.nrbf`): ``framed_bytes``, beside the thesis's measured 3,558 B. Bone position
+  (:mod:`benchmarks.lib.nrbf`): ``framed_bytes``, beside the thesis's measured 3,558 B. Bone position
   = the midpoint of the bone (parent joint to joint; the root bone: SpineBase), bone rotation =
   the bone frame of :func:`bodycast.bone_frames.bone_rotations`.
 * ``float32_zstd``: 25 positions + 25 orientations as float32 (700 B) compressed by zstd
@@ -50,9 +50,9 @@ import zstandard
 from bodycast import bone_frames
 from bodycast.skeleton import INDEX, JOINTS, N_JOINTS, PARENTS
 
-from .nrbf import Obj, Structs, serialize
-from .options import kinectron_recording, skeleton_file
-from .output import add_json_flag, emit
+from .lib.nrbf import Obj, Structs, serialize
+from .lib.options import kinectron_recording, skeleton_file
+from .lib.output import add_json_flag, emit
 
 THESIS_FRAME_BYTES = 3558  # its measured mean skeleton frame (Table 9.1)
 THESIS_SCAN_BYTES = 10_960_422  # its mean body scan (Table 9.1)
@@ -105,7 +105,7 @@ def thesis_frame_numbers(body: dict) -> bytes:
 
 
 def thesis_frame(body: dict) -> bytes:
-    """The frame NRBF-framed (:mod:`benchmarks.nrbf`)."""
+    """The frame NRBF-framed (:mod:`benchmarks.lib.nrbf`)."""
     return serialize(thesis_frame_object(body))
 
 

@@ -1,13 +1,13 @@
 """``bodycast bench fanout --receivers N [--depth D] [--fanout F] [--plot FILE.png]``: one streamer
 to N receivers through a tree of relays.
 
-Processes on loopback: a sensor (``benchmarks.probe sensor``: a skeleton file at 30 Hz, stamped at
+Processes on loopback: a sensor (``benchmarks.lib.probe sensor``: a skeleton file at 30 Hz, stamped at
 publish), the streamer, ``D`` levels of ``bodycast relay`` (level 1 is one relay fed by the
 streamer; each relay feeds up to ``F`` relays of the next level, default 4; the last level has
 ``F ** (D - 1)`` relays, or fewer where that would give a relay under 32 receivers:
 :func:`tree_shape`) and the receivers, spread
 round-robin over the last level's relays, ``--per-process`` of them per process
-(``benchmarks.probe fanout``: one SUB socket per receiver, raw frames; per message the transport
+(``benchmarks.lib.probe fanout``: one SUB socket per receiver, raw frames; per message the transport
 sequence and the codec frame's own CRC are checked with C-speed calls only, so a small machine
 can hold 1000 of them and the figures are the relays', not the receivers'). Relays and
 receivers use one TCP path per hop (``--paths 2``: both, as over lossy links).
@@ -35,9 +35,9 @@ from pathlib import Path
 
 from bodycast import registry
 
-from .options import kinectron_recording, positive_int, skeleton_file
-from .output import add_json_flag, emit, percentiles
-from .processes import loopback_env, spawn, stop
+from .lib.options import kinectron_recording, positive_int, skeleton_file
+from .lib.output import add_json_flag, emit, percentiles
+from .lib.processes import loopback_env, spawn, stop
 
 WARMUP_FRAMES = 60
 TARGET_P99_MS = 50.0
@@ -96,7 +96,7 @@ def measure(receivers: int = 100, depth: int = 1, fanout: int = 4, frames: int =
                 outs.append(out)
                 eps = [leaves[(start + i) % len(leaves)] for i in range(min(cnt, len(leaves)))]
                 start += cnt
-                p = spawn(["-m", "benchmarks.probe", "fanout", "--count", str(cnt), "--endpoints", ",".join(eps),
+                p = spawn(["-m", "benchmarks.lib.probe", "fanout", "--count", str(cnt), "--endpoints", ",".join(eps),
                            "--first", str(first), "--last", str(last), "--duration-s", str((frames + WARMUP_FRAMES) / 30.0 + 40),
                            "--out", str(out)] + (["--one-path"] if paths == 1 else []), env_s, stdout=subprocess.PIPE)
                 recv_procs.append(p)
@@ -106,7 +106,7 @@ def measure(receivers: int = 100, depth: int = 1, fanout: int = 4, frames: int =
             time.sleep(1.0 + 0.2 * depth)  # connections and subscriptions settle (the warm-up frames cover the rest)
             print(f"bench fanout: {receivers} receivers on {n_relays} relays {shape}, sending {WARMUP_FRAMES} + {frames} frames",
                   file=sys.stderr)
-            sensor = spawn(["-m", "benchmarks.probe", "sensor", "--input", inp, "--frames", str(WARMUP_FRAMES + frames + 30),
+            sensor = spawn(["-m", "benchmarks.lib.probe", "sensor", "--input", inp, "--frames", str(WARMUP_FRAMES + frames + 30),
                             "--warmup-s", "0.5"], env_s, stdout=subprocess.PIPE)
             procs.append(sensor)
             sent = json.loads(sensor.communicate(timeout=(WARMUP_FRAMES + frames) / 30.0 + 30)[0].decode().strip().splitlines()[-1])["sent"]
@@ -157,7 +157,7 @@ def plot(points: list[dict], path: str, fanout: int) -> None:
 
 
 def _int_list(s: str) -> list[int]:
-    from .options import positive_int as pi
+    from .lib.options import positive_int as pi
     return [pi(x) for x in s.split(",") if x.strip()]
 
 

@@ -48,8 +48,8 @@ import numpy as np
 from bodycast.errors import ReasonError
 from bodycast.skeleton import INDEX, N_JOINTS, TOPO_ORDER
 
-from .options import input_file, positive_int
-from .output import add_json_flag, emit
+from .lib.options import input_file, positive_int
+from .lib.output import add_json_flag, emit
 
 PARTS = ("head", "torso", "arms", "hands", "legs", "feet")
 _PART_JOINTS = {

@@ -40,10 +40,11 @@ from pathlib import Path
 import numpy as np
 
 from .link import loss_fraction, run_link
-from .netem import OneHost
-from .options import positive_float, positive_int, skeleton_file
-from .output import add_json_flag, emit, median, medians, percentiles
-from .ports import free_offset
+from .lib.machine import load
+from .lib.netem import OneHost
+from .lib.options import positive_float, positive_int, skeleton_file
+from .lib.output import add_json_flag, emit, median, medians, percentiles
+from .lib.ports import free_offset
 
 TARGET_LOOPBACK_P99_MS = 1000.0 / 30  # one frame at 30 Hz
 TARGET_LINK_EXTRA_MS = 40.0  # over the link: its one-way delay + this
@@ -113,7 +114,7 @@ def measure_once(link: bool, frames: int = 300, size: str = "1280x720", warmup_s
             raise RuntimeError(f"bench glass: the viewer rendered no pose on the body model; its log ends: {err}")
     out = summarise(recs)
     out["link"] = rep.get("link")
-    out["load_avg_1m"] = round(os.getloadavg()[0], 2)
+    out.update(load())  # this run's, for each_run
     return out
 
 
@@ -137,8 +138,6 @@ def measure(link: bool = False, frames: int = 300, runs: int = 1, size: str = "1
     out["jitter_settings"] = {k: v for k, v in os.environ.items() if k.startswith("BODYCAST_VIEWER_JITTER")}
     if runs > 1:
         out["each_run"] = [{k: r[k] for k in (*keys, "poses_not_shown", "load_avg_1m")} for r in each]
-    out["cpus"] = os.cpu_count()
-    out["load_avg_1m"] = round(os.getloadavg()[0], 2)
     return out
 
 

@@ -4,7 +4,7 @@ with the cost of every hop.
 Every stage is its own process on loopback: the sensor (``bodycast sensor --source skeleton-file
 --loop``: publishes ``sensor.bodies`` at the recording's rate, stamped with the wall clock of the
 instant each frame is due), the streamer (``bodycast streamer`` with ``hop_stamps`` on), and a
-receiver (``benchmarks.probe receiver --pose``) that decodes every net.skeleton payload with
+receiver (``benchmarks.lib.probe receiver --pose``) that decodes every net.skeleton payload with
 bodycast.skelcodec and runs the viewer's pose step (``bodycast.bone_frames.bone_matrices``) on it.
 ``latency`` = wall clock when the frame is decoded minus the stamp of the sensor.bodies message it
 came from; ``posed`` = the same once its bone frames are computed. ``lost`` = net.skeleton sequence
@@ -36,10 +36,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from .options import kinectron_recording, positive_int, skeleton_file
-from .output import add_json_flag, emit, medians, percentiles
-from .probe import HOPS
-from .processes import loopback_env, spawn, stop
+from .lib.options import kinectron_recording, positive_int, skeleton_file
+from .lib.output import add_json_flag, emit, medians, percentiles
+from .lib.probe import HOPS
+from .lib.processes import loopback_env, spawn, stop
 
 TARGET_P99_MS = 2.0
 
@@ -55,13 +55,13 @@ def measure_once(frames: int = 300, input_path: str | None = None, offset: int |
         streamer = spawn(["-m", "bodycast.cli", "streamer"], env)
         recv = sen = None
         try:
-            recv = spawn(["-m", "benchmarks.probe", "receiver", "--frames", str(frames), "--pose",
+            recv = spawn(["-m", "benchmarks.lib.probe", "receiver", "--frames", str(frames), "--pose",
                           "--duration-s", str(frames / 30.0 + 30), "--out", str(out)], env)
             time.sleep(1.0)
             if sensor == "service":  # the real sensor service, skeleton-file source, looping
                 sen = spawn(["-m", "bodycast.cli", "sensor", "--source", "skeleton-file", "--input", inp, "--loop"], env)
             else:
-                sen = spawn(["-m", "benchmarks.probe", "sensor", "--input", inp, "--frames", str(frames + 60),
+                sen = spawn(["-m", "benchmarks.lib.probe", "sensor", "--input", inp, "--frames", str(frames + 60),
                              "--warmup-s", "1.5"], env, stdout=subprocess.DEVNULL)
             recv.wait(timeout=frames / 30.0 + 40)
         finally:
@@ -101,7 +101,7 @@ def add_arguments(p):
     p.add_argument("--runs", type=positive_int, default=1, help="repeat the measurement; report medians over the runs")
     p.add_argument("--input", type=skeleton_file, default=None, help="skeleton file to replay (default: the kinectron recording)")
     p.add_argument("--sensor", choices=("service", "probe"), default="service",
-                   help="service: the real sensor (skeleton-file source); probe: benchmarks.probe sensor")
+                   help="service: the real sensor (skeleton-file source); probe: benchmarks.lib.probe sensor")
     add_json_flag(p)
 
 

@@ -1,10 +1,10 @@
 """``bodycast bench link [--loss L] [--delay-ms D] [--rate-mbit R] [--cut-s S] [--sweep] --json``: the
-whole stream over a bad link between two network namespaces (:class:`benchmarks.netem.TwoHosts`).
+whole stream over a bad link between two network namespaces (:class:`benchmarks.lib.netem.TwoHosts`).
 
-Sender namespace: a sensor (``benchmarks.probe sensor``: the kinectron recording at 30 Hz,
-looping, stamped at publish), a rigger (``benchmarks.probe rigger``: the MakeHuman body model with
+Sender namespace: a sensor (``benchmarks.lib.probe sensor``: the kinectron recording at 30 Hz,
+looping, stamped at publish), a rigger (``benchmarks.lib.probe rigger``: the MakeHuman body model with
 a 2048 px texture, published 3 s after the stream starts) and the streamer with CURVE keys.
-Receiver namespace: ``benchmarks.probe receiver``, which decodes net.scan and net.skeleton (its
+Receiver namespace: ``benchmarks.lib.probe receiver``, which decodes net.scan and net.skeleton (its
 net.skeleton connections notice a dead link and reconnect: ``--reconnect-ms``). The link: rate R,
 one-way delay D and random loss L each way (tc netem, or the user-space emulator where the kernel
 has no sch_netem). ``--cut-s S`` pulls the link for S seconds, ``--cut-at-s`` after the rigger
@@ -35,10 +35,10 @@ import numpy as np
 
 from bodycast import curve
 
-from .netem import TwoHosts, can_make_namespaces
-from .options import kinectron_recording, positive_float, skeleton_file
-from .output import add_json_flag, emit, percentiles
-from .processes import stop
+from .lib.netem import TwoHosts, can_make_namespaces
+from .lib.options import kinectron_recording, positive_float, skeleton_file
+from .lib.output import add_json_flag, emit, percentiles
+from .lib.processes import stop
 
 KEYFRAME_INTERVAL_S = 1.0  # the streamer's default: 30 frames at 30 Hz
 
@@ -50,7 +50,7 @@ def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: f
     """Run the scenario (see the module docstring); returns the receiver's report plus the
     rigger's publish, the cut's wall times and the link's mode and counters. ``scan=False``: no
     rigger (the skeleton stream alone on the link). ``hosts``: the two ends (default
-    ``TwoHosts(rate_mbit, delay_ms, loss)``; :class:`benchmarks.netem.OneHost` for loopback).
+    ``TwoHosts(rate_mbit, delay_ms, loss)``; :class:`benchmarks.lib.netem.OneHost` for loopback).
     ``receiver(tmp)``: (argv, env) of another receiving process than the probe receiver (the
     CURVE files are in ``tmp``: ``viewer.key_secret``, ``streamer.key``); the run then ends when
     ``until()`` is true, the receiver exits or ``duration_s`` + 30 s pass, and the report holds
@@ -81,7 +81,7 @@ def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: f
         logs = {n: open(tmp / f"{n}.err", "w") for n in ("streamer", "receiver", "sensor", "rigger")}
         line = ""
         if receiver is None:
-            argv = ["-m", "benchmarks.probe", "receiver", "--duration-s", str(duration_s), "--out", str(tmp / "recv.json"),
+            argv = ["-m", "benchmarks.lib.probe", "receiver", "--duration-s", str(duration_s), "--out", str(tmp / "recv.json"),
                     "--curve-secret", str(tmp / "viewer.key_secret"), "--curve-server", str(tmp / "streamer.key"),
                     *receiver_args]
         else:
@@ -91,12 +91,12 @@ def run_link(tmp: Path, rate_mbit: float = 6.38, delay_ms: float = 20.0, loss: f
             procs.append(net.spawn(net.s, ["-m", "bodycast.cli", "streamer"], env_s, stderr=logs["streamer"]))
             recv = net.spawn(net.r, argv, env_r, stderr=logs["receiver"])
             procs.append(recv)
-            procs.append(net.spawn(net.s, ["-m", "benchmarks.probe", "sensor", "--input", recording,
+            procs.append(net.spawn(net.s, ["-m", "benchmarks.lib.probe", "sensor", "--input", recording,
                                            "--duration-s", str(duration_s), "--warmup-s", "1.0"], env_s,
                                    stdout=subprocess.DEVNULL, stderr=logs["sensor"]))
             time.sleep(3.0)  # skeleton stream running before the scan arrives
             if scan:
-                rig = net.spawn(net.s, ["-m", "benchmarks.probe", "rigger", "--duration-s", str(duration_s),
+                rig = net.spawn(net.s, ["-m", "benchmarks.lib.probe", "rigger", "--duration-s", str(duration_s),
                                         "--warmup-s", "0.3", "--texture-px", str(texture_px)], env_s,
                                 stdout=subprocess.PIPE, stderr=logs["rigger"])
                 procs.append(rig)

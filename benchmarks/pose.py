@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .options import positive_int
-from .output import add_json_flag, emit
+from .lib.options import positive_int
+from .lib.output import add_json_flag, emit
 
 DEVICE_PYTHON = Path(__file__).resolve().parents[1] / ".venv-device" / "bin" / "python"
 
@@ -178,7 +178,6 @@ def metrics(r: dict, session: str) -> dict:
         "orientation_error_deg_median": round(float(np.median(rot_err)), 1) if rot_err.size else None,
         "body_index_iou_mean": round(float(np.nanmean(r["iou"])), 3) if np.isfinite(r["iou"]).any() else None,
         "model": "mediapipe 0.10.21 pose_landmark_full (model_complexity=1)",
-        "load_average_1min": round(os.getloadavg()[0], 2),
         "targets": {"mean_joint_error_mm": 40, "ms_per_frame": 33},
     }
 

@@ -31,9 +31,9 @@ from bodycast import camera, codec, mcapio, registry
 from bodycast.bus import Bus
 from bodycast.replay import go_realtime
 
-from .options import positive_int
-from .processes import loopback_env, spawn, stop
-from .output import add_json_flag, emit, percentiles
+from .lib.options import positive_int
+from .lib.processes import loopback_env, spawn, stop
+from .lib.output import add_json_flag, emit, percentiles
 
 TOPICS = ("sensor.bodies", "sensor.calibration")
 RATE_HZ = 30.0

@@ -17,8 +17,8 @@ import numpy as np
 
 from bodycast.surface_distance import surface_error
 
-from .options import positive_int
-from .output import add_json_flag, emit
+from .lib.options import positive_int
+from .lib.output import add_json_flag, emit
 
 
 @functools.lru_cache(maxsize=4)

@@ -43,10 +43,10 @@ import zmq
 from bodycast import registry, scancodec, skelcodec
 from bodycast.bus import Bus, receiver_hook
 
-from .options import positive_int
-from .output import add_json_flag, emit
-from .ports import PortClash, with_free_offset
-from .processes import loopback_env, spawn, stop
+from .lib.options import positive_int
+from .lib.output import add_json_flag, emit
+from .lib.ports import PortClash, with_free_offset
+from .lib.processes import loopback_env, spawn, stop
 
 LINK_MBIT_S = 6.38  # the thesis's target connection (South Africa's mean internet speed, 2018)
 SKELETON_HZ = 30.0
@@ -92,7 +92,7 @@ def measure(runs: int = 3, imperfections: bool = False, offset: int | None = Non
             progress=None, on_model=None) -> dict:
     """The fields of the module docstring. ``progress(done_runs, runs)`` after each run;
     ``on_model(BodyModel)`` gets the last ``scan.body`` model the rigger sent. ``offset``: the
-    children's port offset (default: a free one, :mod:`benchmarks.ports`)."""
+    children's port offset (default: a free one, :mod:`benchmarks.lib.ports`)."""
     from .rigger import synthetic_capture
 
     cap, _, _ = synthetic_capture(bool(imperfections))

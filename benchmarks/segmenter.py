@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from .options import positive_int
-from .output import add_json_flag, emit
+from .lib.options import positive_int
+from .lib.output import add_json_flag, emit
 
 
 def add_arguments(p):
@@ -79,8 +79,7 @@ def run(args) -> int:
            "stages_ms_median": {k: round(float(np.median(v)), 2) for k, v in stages.items()},
            "vertices_median": int(np.median(s[:, 0])), "faces_median": int(np.median(s[:, 1])),
            "scan_view_bytes_median": int(np.median(s[:, 2])), "target_ms": 33.0, "color_jpeg": bool(args.color_jpeg),
-           "color_reduce": args.color_reduce,
-           "load_avg_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count()}
+           "color_reduce": args.color_reduce}
     out["meets_target"] = out["total_ms_median"] <= 33.0
     return emit(out, args.json)
 

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from .options import positive_int
-from .output import add_json_flag, emit
+from .lib.options import positive_int
+from .lib.output import add_json_flag, emit
 
 
 def add_arguments(p):

@@ -34,8 +34,8 @@ import numpy as np
 from bodycast import skelcodec
 from services.sensor.skeleton_file import load_recording
 
-from .options import input_file, positive_float, positive_int
-from .output import add_json_flag, emit
+from .lib.options import input_file, positive_float, positive_int
+from .lib.output import add_json_flag, emit
 
 THESIS_BYTES_PER_FRAME = 3558
 FRAMING_BYTES = 5  # a delta frame's 3 header bytes and 2 CRC bytes

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 
@@ -19,8 +18,8 @@ import numpy as np
 
 from bodycast import demo_person
 
-from .options import kinectron_recording, positive_int
-from .output import add_json_flag, emit
+from .lib.options import kinectron_recording, positive_int
+from .lib.output import add_json_flag, emit
 
 
 def add_arguments(p):
@@ -113,6 +112,4 @@ def run(args) -> int:
             out[f"frame_cpu_ms_{tag}"] = round(cpu, 1)  # all threads (llvmpipe renders on several)
             r.close()
             print(f"bench viewer: {tag} render done", file=sys.stderr)
-    out["cpus"] = os.cpu_count()
-    out["load_avg_1m"] = round(os.getloadavg()[0], 2)
     return emit(out, args.json)

@@ -36,8 +36,8 @@ import numpy as np
 
 from bodycast import demo_person, scancodec, skelcodec
 
-from .options import positive_float, positive_int
-from .output import add_json_flag, emit, percentiles
+from .lib.options import positive_float, positive_int
+from .lib.output import add_json_flag, emit, percentiles
 
 CHROMIUM = "/usr/bin/chromium"
 #: software WebGL 2 in a headless chromium (no GPU, no display)
@@ -324,6 +324,5 @@ def run(args) -> int:
            "poses_applied": len(samples["applied"]), "frames_sent": sender.sent,
            "superseded": web.get("superseded"), "client": args.client, "browsers": args.browsers,
            "viewport": f"{w}x{h}" if args.client == "browser" else None, "rate_hz": args.rate,
-           "browser_nice": args.browser_nice if args.client == "browser" else None, "page_errors": errors[:5],
-           "cpus": os.cpu_count(), "load_avg_1m": round(os.getloadavg()[0], 2)}
+           "browser_nice": args.browser_nice if args.client == "browser" else None, "page_errors": errors[:5]}
     return emit(out, args.json)

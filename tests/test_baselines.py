@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks import baselines as bl
-from benchmarks import nrbf
+from benchmarks.lib import nrbf
 from bodycast.skeleton import N_JOINTS
 
 from helpers_data import KINECTRON, data_path, needs_data
@@ -105,7 +105,7 @@ def _lps(b: bytes, i: int) -> tuple[str, int]:
 
 
 def read_nrbf(b: bytes) -> tuple[list[str], list[float], list[int], list[bytes]]:
-    """A reader for the records benchmarks.nrbf writes: (class names declared, every float in
+    """A reader for the records benchmarks.lib.nrbf writes: (class names declared, every float in
     order, every int32 array element and Int32 member, every byte array)."""
     i32 = lambda i: struct.unpack_from("<i", b, i)[0]  # noqa: E731
     assert b[0] == nrbf.HEADER and struct.unpack_from("<4i", b, 1) == (1, -1, 1, 0)

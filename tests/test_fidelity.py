@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import fidelity, persons
+from benchmarks import fidelity
+from benchmarks.lib import persons
 
 ROOT = Path(__file__).resolve().parent.parent
 FIELDS = ("frames", "mean_surface_error_mm", "p95_surface_error_mm", "silhouette_iou", "side_silhouette_iou", "per_part",

@@ -1,5 +1,5 @@
 """Two hosts: sender and receiver in separate network namespaces joined by a shaped link
-(:mod:`benchmarks.netem`: tc netem on a veth pair, or the user-space TUN emulator on kernels
+(:mod:`benchmarks.lib.netem`: tc netem on a veth pair, or the user-space TUN emulator on kernels
 without sch_netem), the whole stream over it (:mod:`benchmarks.link`, which ``bodycast bench link``
 runs too).
 

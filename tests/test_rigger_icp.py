@@ -46,7 +46,7 @@ def test_views_that_do_not_overlap_leave_the_placement_alone():
     # apart, at its true placement: there is nothing to align, so ICP must not move it. The old
     # rule (the front view's rim left out of the search) gave each back point a false partner one
     # ring inside the front's rim and moved the view 6 mm; on a low-poly 1.94 m figure such pairs
-    # moved a perfect skeleton fit by ~40 mm (benchmarks.persons rigify-tall, bench fidelity).
+    # moved a perfect skeleton fit by ~40 mm (benchmarks.lib.persons rigify-tall, bench fidelity).
     from services.rigger.align import icp_refine
 
     front, back = _cylinder_patch(-70, 70), _cylinder_patch(75, 150)

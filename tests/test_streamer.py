@@ -244,7 +244,7 @@ def test_receiver_process_counts_corrupt_and_truncated_packets(tmp_path, frames)
     scan = tx.publisher("net.scan", endpoint=f"tcp://127.0.0.1:{5631 + off}")
     out = tmp_path / "recv.json"
     log = tmp_path / "recv.err"
-    p = hs.spawn_service(["benchmarks.probe", "receiver", "--duration-s", "4", "--out", str(out)], env, log)
+    p = hs.spawn_service(["benchmarks.lib.probe", "receiver", "--duration-s", "4", "--out", str(out)], env, log)
     try:
         enc = skelcodec.Encoder(10)
         good = [enc.encode(b[0], s) for s, b in frames[:40]]

@@ -8,7 +8,7 @@ pipeline on bodies nothing was tuned on. Each recipe (:data:`RECIPES`) writes ``
 ``NAME.joints.json`` (Kinect joint name -> node name, what ``--person/--joint-map`` take) into a
 folder given on the command line (never into the repository)::
 
-    python -m benchmarks.persons OUT_DIR [NAME ...]
+    python -m benchmarks.lib.persons OUT_DIR [NAME ...]
 
 What a recipe changes (body frame: metres, +X the person's left, +Y up, +Z front, floor y = 0):
 
@@ -235,7 +235,7 @@ def write_glb(data: dict, path) -> Path:
                             children=[1 + int(c) for c in np.flatnonzero(parents == b)]))
     roots = [1 + int(b) for b in np.flatnonzero(parents < 0)]
     g = G.GLTF2(
-        asset=G.Asset(version="2.0", generator="bodycast benchmarks.persons"),
+        asset=G.Asset(version="2.0", generator="bodycast benchmarks.lib.persons"),
         scene=0, scenes=[G.Scene(nodes=[0, *roots])], nodes=nodes,
         meshes=[G.Mesh(primitives=[G.Primitive(attributes=G.Attributes(POSITION=pos, TEXCOORD_0=uv, JOINTS_0=jo,
                                                                         WEIGHTS_0=we), indices=ind, material=0)])],
@@ -262,7 +262,7 @@ def make_person(name: str, out_dir) -> tuple[Path, Path]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.persons", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.lib.persons", description=__doc__.split("\n\n")[0])
     p.add_argument("out_dir", help="folder to write NAME.glb and NAME.joints.json into")
     p.add_argument("names", nargs="*", help=f"recipes (default: all): {', '.join(RECIPES)}", metavar="NAME")
     a = p.parse_args(argv)

@@ -11,7 +11,7 @@ root and ``ip netns`` (:func:`can_make_namespaces` says why not).
 
 The emulator::
 
-    python -m benchmarks.netem --ns-a NS1 --ns-b NS2 --ip-a 10.199.0.1 --ip-b 10.199.0.2 \\
+    python -m benchmarks.lib.netem --ns-a NS1 --ns-b NS2 --ip-a 10.199.0.1 --ip-b 10.199.0.2 \\
         --rate-mbit 6.38 --delay-ms 20 --loss 0.01
 
 Each direction behaves like ``tc qdisc add ... netem rate R delay D loss L limit 1000``: a packet
@@ -93,7 +93,7 @@ class Direction:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.netem")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.lib.netem")
     p.add_argument("--ns-a", required=True)
     p.add_argument("--ns-b", required=True)
     p.add_argument("--ip-a", required=True)
@@ -216,7 +216,7 @@ class TwoHosts:
         return True
 
     def _user_netem(self):
-        self.emu = subprocess.Popen([PY, "-m", "benchmarks.netem", "--ns-a", self.s, "--ns-b", self.r,
+        self.emu = subprocess.Popen([PY, "-m", "benchmarks.lib.netem", "--ns-a", self.s, "--ns-b", self.r,
                                      "--ip-a", self.ip_s, "--ip-b", self.ip_r, "--rate-mbit", str(self.rate_mbit),
                                      "--delay-ms", str(self.delay_ms), "--loss", str(self.loss), "--seed", str(self.seed)],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=_root(),

@@ -1,8 +1,10 @@
 """What every benchmark prints: one result dict, as aligned ``key value`` lines or one JSON object.
 
 Each benchmark's ``add_arguments`` calls :func:`add_json_flag` and its ``run`` ends with
-``return emit(result, args.json)``; latency benchmarks summarise their samples with
-:func:`percentiles`, and several runs' figures with :func:`median` / :func:`medians`.
+``return emit(result, args.json)``, which adds how busy the machine was
+(:func:`benchmarks.lib.machine.load`) unless the result holds it already; latency benchmarks
+summarise their samples with :func:`percentiles`, and several runs' figures with :func:`median` /
+:func:`medians`.
 """
 from __future__ import annotations
 
@@ -10,13 +12,17 @@ import json
 
 import numpy as np
 
+from .machine import load
+
 
 def add_json_flag(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def emit(result: dict, as_json: bool) -> int:
-    """Print ``result`` (JSON-serialisable values) to stdout; 0 (the benchmark's exit status)."""
+    """Print ``result`` (JSON-serialisable values) and :func:`~benchmarks.lib.machine.load` to
+    stdout; 0 (the benchmark's exit status)."""
+    result = {**result, **{k: v for k, v in load().items() if k not in result}}
     if as_json:
         print(json.dumps(result))
     else:

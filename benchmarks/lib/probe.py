@@ -1,6 +1,6 @@
 """Stand-in ends of the streamer for tests and benchmarks, run as separate processes.
 
-``python -m benchmarks.probe ROLE [options]``:
+``python -m benchmarks.lib.probe ROLE [options]``:
 
 * ``sensor``: publish ``sensor.bodies`` from a skeleton file (the sensor's skeleton-file reader)
   at its recorded rate, looping, each message stamped with the wall clock at publish.
@@ -290,7 +290,7 @@ def _fanout(a) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.probe")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.lib.probe")
     sub = p.add_subparsers(dest="role", required=True)
     s = sub.add_parser("sensor")
     s.add_argument("--input", required=True)

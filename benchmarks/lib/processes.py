@@ -1,7 +1,7 @@
 """The processes of a loopback benchmark: every stage its own ``python -m ...`` child on this host.
 
 Children run from the repository root with it on ``PYTHONPATH`` (so ``bodycast``, ``services`` and
-``benchmarks.probe`` import from this checkout) and their own ``BODYCAST_PORT_OFFSET``, so a
+``benchmarks.lib.probe`` import from this checkout) and their own ``BODYCAST_PORT_OFFSET``, so a
 benchmark never collides with a running pipeline or with another benchmark.
 """
 from __future__ import annotations
