@@ -7,13 +7,14 @@ bench`` dispatches here). Each benchmark module has ``add_arguments(parser)`` an
 ``bodycast bench NAME [options]``.
 
 Layout: every module here is one command named in :data:`BENCHES` (``report`` is a package:
-runner, tables, plots, markdown, writer); what they share is in :mod:`benchmarks.lib`, among it
+runner, bandwidth, tables, plots, markdown, writer); what they share is in :mod:`benchmarks.lib`, among it
 ``benchmarks.lib.probe``, the stand-in ends (sensor, rigger, receivers) that benchmarks and tests
 spawn as ``python -m benchmarks.lib.probe ROLE``.
 """
 from __future__ import annotations
 
 import argparse
+import textwrap
 
 from bodycast.arguments import command
 
@@ -39,13 +40,20 @@ BENCHES = {
 }
 
 
+#: ``bodycast bench --help``: every benchmark on its own line
+DESCRIPTION = ("The benchmarks, speed targets included (never timed tests):\n\n"
+               + "\n".join(textwrap.fill(v, 100, initial_indent=f"  {k:<10} ", subsequent_indent=" " * 13)
+                           for k, v in BENCHES.items())
+               + "\n\nbodycast bench NAME --help: that benchmark's options")
+
+
 def module_of(name: str) -> str:
     """The module of benchmark ``name`` (``benchmarks.<name>``)."""
     return f"{__name__}.{name}"
 
 
 def add_arguments(p: argparse.ArgumentParser):
-    p.add_argument("name", choices=sorted(BENCHES), help="; ".join(f"{k}: {v}" for k, v in BENCHES.items()))
+    p.add_argument("name", choices=sorted(BENCHES), help="the benchmark (each is described above)")
     p.add_argument("rest", nargs=argparse.REMAINDER, help="the benchmark's own options")
 
 

@@ -65,3 +65,12 @@ def test_a_bench_run_end_to_end_prints_the_load():
     assert r.returncode == 0, r.stderr[-2000:]
     j = json.loads(r.stdout.strip().splitlines()[-1])
     assert j["load_avg_1m"] >= 0 and j["cpus"] >= 1
+
+
+def test_bench_help_lists_every_benchmark_with_its_line():
+    r = subprocess.run([sys.executable, "-m", "bodycast.cli", "bench", "--help"], capture_output=True, text=True,
+                       timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    for name, what in BENCHES.items():
+        assert any(line.split()[:1] == [name] and what.split()[0] in line for line in lines if line.strip()), name

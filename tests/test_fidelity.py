@@ -1,4 +1,4 @@
-"""benchmarks/fidelity.py and benchmarks/persons.py: the moving body at the receiver against the
+"""benchmarks/fidelity.py and benchmarks/lib/persons.py: the moving body at the receiver against the
 ground truth, and the test persons the project has never seen. Figures are sanity bounds, not
 targets (the targets live in the benchmark's report)."""
 import os

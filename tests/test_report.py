@@ -18,6 +18,10 @@ from bodycast import paths
 
 SECTIONS = ("## 1. Bandwidth per stage", "## 2. Baselines", "## 3. Reduction", "## 4. Processing and transmission times",
             "## 5. Fidelity")
+# The quick report takes 2-3 minutes on 2 idle cores and several times that beside other work: the
+# limits below only catch a hang (its speed is not under test).
+REPORT_TIMEOUT_S = 1200
+pytestmark = pytest.mark.timeout(REPORT_TIMEOUT_S + 60)
 KEYS = ("quick", "date", "machine", "commit", "bandwidth", "scan", "baselines", "latency", "fidelity", "reduction",
         "times", "plots", "elapsed_s", "thesis")
 
@@ -26,7 +30,7 @@ KEYS = ("quick", "date", "machine", "commit", "bandwidth", "scan", "baselines", 
 def report(tmp_path_factory):
     d = tmp_path_factory.mktemp("report")
     r = subprocess.run([sys.executable, "-m", "bodycast.cli", "bench", "report", "--quick", "--out", str(d)],
-                       capture_output=True, text=True, timeout=290)
+                       capture_output=True, text=True, timeout=REPORT_TIMEOUT_S)
     assert r.returncode == 0, r.stderr[-4000:]
     return d, json.loads((d / "report.json").read_text()), (d / "report.md").read_text()
 

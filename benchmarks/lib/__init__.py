@@ -2,8 +2,7 @@
 (:mod:`.options`), the printed result (:mod:`.output`), the machine a figure was measured on
 (:mod:`.machine`), free ports (:mod:`.ports`), child processes (:mod:`.processes`), the stand-in
 ends they spawn (:mod:`.probe`), the emulated bad link (:mod:`.netem`), the test persons
-(:mod:`.persons`), .NET binary framing (:mod:`.nrbf`) and the bus bandwidth the report measures
-(:mod:`.bandwidth`).
+(:mod:`.persons`) and .NET binary framing (:mod:`.nrbf`).
 
 A module here never imports a command (``benchmarks.<name>``); commands import these.
 """

@@ -5,7 +5,7 @@ Runs, with progress bars on stderr (:mod:`.runner`), and writes into DIR (defaul
 ``report.md`` (:mod:`.markdown`), ``report.json`` (every figure the markdown shows, and more; no
 path of this machine: :mod:`.writer`) and matplotlib PNG plots (:mod:`.plots`):
 
-1. bandwidth per stage on the bus (:mod:`benchmarks.lib.bandwidth`) beside the thesis's Table 9.1;
+1. bandwidth per stage on the bus (:mod:`.bandwidth`) beside the thesis's Table 9.1;
 2. the baselines (:mod:`benchmarks.baselines`, with :mod:`benchmarks.skeleton`'s codec figures) on
    the real Kinect v2 recording and our model;
 3. reduction against the number of animated frames, against direct Kinect streaming and against
@@ -53,8 +53,10 @@ LEFT_OUT = {
     "web": "needs a headless browser (playwright's)",
     "pose": "needs the device environment (mediapipe)",
 }
-DESCRIPTION = (__doc__.split("\n\n")[0] + "\n\nRuns: bus bandwidth per stage, " + ", ".join(RUNS)
-               + ".\nLeaves out (run each alone):\n" + "\n".join(f"  {k}: {v}" for k, v in LEFT_OUT.items()))
+DESCRIPTION = ("The benchmarks the thesis's tables need, beside its published figures: report.md, report.json\n"
+               "and PNG plots in DIR (no path of this machine in them).\n\n"
+               "Runs: bus bandwidth per stage, " + ", ".join(RUNS) + ".\nLeaves out (run each alone):\n"
+               + "\n".join(f"  {k}: {v}" for k, v in LEFT_OUT.items()))
 
 
 def output_dir(s: str) -> str:

@@ -1,7 +1,7 @@
 """The report's run: which benchmarks it runs, in what order, with what sizes (:class:`Plan`),
 each a section whose failure is a marked gap while the others still run (:func:`build`).
 
-The sections, in order: ``bandwidth`` (:mod:`benchmarks.lib.bandwidth`, Table 9.1), ``scan``
+The sections, in order: ``bandwidth`` (:mod:`.bandwidth`, Table 9.1), ``scan``
 (:mod:`benchmarks.scan`: processing and scan transmission, Table 9.4; first, because its model is
 the one ``baselines`` measures), ``baselines`` (:mod:`benchmarks.baselines`, which runs
 :mod:`benchmarks.skeleton`'s measurement), ``latency`` (:mod:`benchmarks.latency`, the skeleton
@@ -72,12 +72,12 @@ class Steps:
 
 
 def section_bandwidth(steps: Steps, out: dict, run: Run) -> None:
-    from ..lib import bandwidth
+    from . import bandwidth
 
     steps.section("bandwidth: recording the synthetic session", 3)
     rec = bandwidth.recording()
     steps.step("bandwidth: replay -> segmenter -> rigger -> streamer")
-    out["bandwidth"] = bandwidth.measure(rec, progress=lambda s: None)
+    out["bandwidth"] = bandwidth.measure(rec, progress=lambda s: steps.step(f"bandwidth: {s}", 0))
     steps.step()
 
 

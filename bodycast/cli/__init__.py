@@ -40,7 +40,7 @@ COMMANDS = {
     "health": ("bodycast.cli.health", "ask a running service for its health (exit 0 when healthy)"),
     "config": ("bodycast.cli.config", "print a service's settings (environment variables and flags) as a table"),
     "keys": ("bodycast.curve", "generate CURVE key pairs for encrypted streaming"),
-    "bench": ("benchmarks", "benchmarks: codecs, end-to-end latency, fan-out, per-service speed"),
+    "bench": ("benchmarks", "benchmarks: codecs, end-to-end latency, fan-out, per-service speed, the report"),
 }
 
 

@@ -26,8 +26,8 @@ from pathlib import Path
 from bodycast import paths, registry
 from bodycast.bus import Bus
 
-from .ports import PortClash, free_offset, with_free_offset
-from .processes import loopback_env, spawn, stop
+from ..lib.ports import PortClash, free_offset, with_free_offset
+from ..lib.processes import loopback_env, spawn, stop
 
 SENSOR_TOPICS = ("sensor.color", "sensor.depth", "sensor.body_index", "sensor.bodies", "sensor.calibration")
 STAGE_TOPICS = (*SENSOR_TOPICS, "scan.view", "scan.capture", "scan.body", "net.scan", "net.skeleton")
