@@ -32,8 +32,8 @@ from bodycast.bus import Bus
 from bodycast.replay import go_realtime
 
 from .lib.options import positive_int
-from .lib.processes import loopback_env, spawn, stop
 from .lib.output import add_json_flag, emit, percentiles
+from .lib.processes import loopback_env, spawn, stop
 
 TOPICS = ("sensor.bodies", "sensor.calibration")
 RATE_HZ = 30.0

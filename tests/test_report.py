@@ -12,6 +12,7 @@ import pytest
 from benchmarks import BENCHES
 from benchmarks.report import LEFT_OUT, RUNS
 from benchmarks.report.markdown import markdown
+from benchmarks.report.runner import SECTIONS as RUNNER_SECTIONS
 from benchmarks.report.tables import FRAMES_N, THESIS, reduction_pct, reductions
 from benchmarks.report.writer import portable_path, write
 from bodycast import paths
@@ -112,6 +113,9 @@ def test_the_written_files_hold_no_path_of_this_machine(tmp_path):
 def test_the_report_says_what_it_runs_and_what_it_leaves_out():
     assert not set(RUNS) & set(LEFT_OUT)
     assert set(RUNS) | set(LEFT_OUT) == set(BENCHES) - {"report"}  # a new benchmark is placed in one
+    # what it says it runs is what its runner runs (the bus bandwidth is no command; the baselines
+    # section runs the skeleton benchmark's measurement)
+    assert {name for name, _ in RUNNER_SECTIONS} - {"bandwidth"} == set(RUNS) - {"skeleton"}
     r = subprocess.run([sys.executable, "-m", "bodycast.cli", "bench", "report", "--help"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 0, r.stderr
