@@ -1,4 +1,4 @@
-"""benchmarks/fidelity.py and benchmarks/persons.py: the moving body at the receiver against the
+"""benchmarks/fidelity.py and benchmarks/lib/persons.py: the moving body at the receiver against the
 ground truth, and the test persons the project has never seen. Figures are sanity bounds, not
 targets (the targets live in the benchmark's report)."""
 import os
@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import fidelity, persons
+from benchmarks import fidelity
+from benchmarks.lib import persons
 
 ROOT = Path(__file__).resolve().parent.parent
 FIELDS = ("frames", "mean_surface_error_mm", "p95_surface_error_mm", "silhouette_iou", "side_silhouette_iou", "per_part",
