@@ -336,7 +336,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from services.sensor.skeleton_file import load_recording
+    from bodycast.skeleton_file import load_recording
 
     path = str(args.input or kinectron_recording())
     frames = load_recording(path)

@@ -55,7 +55,7 @@ def kinectron_recording() -> Path:
 def skeleton_file(s: str) -> str:
     """A skeleton recording the sensor's skeleton-file source reads, checked by reading it (so a
     benchmark that hands it to child processes fails here, not after its timeouts)."""
-    from services.sensor.skeleton_file import read_skeleton_file
+    from bodycast.skeleton_file import read_skeleton_file
 
     input_file(s)
     try:

@@ -34,7 +34,7 @@ import zmq
 from bodycast import curve, demo_person, scancodec, skelcodec
 from bodycast.bus import RECEIVER_RCVBUF, Bus, link_hook, receiver_hook, request_keyframe
 from bodycast.drops import DropCounter
-from services.sensor.skeleton_file import load_recording
+from bodycast.skeleton_file import load_recording
 
 
 def _sensor(a) -> int:
@@ -204,13 +204,11 @@ def _fanout(a) -> int:
     """``count`` light receivers of net.skeleton in one process: one SUB socket each (connected to
     the ``--endpoints`` round-robin, one or two paths), raw frames only. Per message: the transport
     frame's sequence (duplicates of the second path dropped by the bus's rule, gaps counted), the
-    codec frame's own CRC (``zlib.crc32``) and the latency from the sensor stamp and from the
-    streamer's send. Everything per message is C-speed (libzmq, msgpack, zlib) but the loop, so
-    1000 of them on a small machine measure the relays, not themselves. Counts frames whose
-    transport sequence is in ``[first, last]``; stops when every socket has the last or at the
-    deadline."""
-    import zlib
-
+    codec frame's framing and CRC (:func:`bodycast.skelcodec.peek`: ``zlib.crc32``, no decoding)
+    and the latency from the sensor stamp and from the streamer's send. Everything per message is
+    C-speed (libzmq, msgpack, zlib) but the loop and a header check, so 1000 of them on a small
+    machine measure the relays, not themselves. Counts frames whose transport sequence is in
+    ``[first, last]``; stops when every socket has the last or at the deadline."""
     import msgpack
 
     from bodycast import registry
@@ -243,7 +241,7 @@ def _fanout(a) -> int:
     lat: list[float] = []
     tree: list[float] = []
     left = a.count
-    unpack, crc32, NOBLOCK, Again = msgpack.unpackb, zlib.crc32, zmq.NOBLOCK, zmq.Again
+    unpack, peek, Corrupt, NOBLOCK, Again = msgpack.unpackb, skelcodec.peek, skelcodec.CorruptFrame, zmq.NOBLOCK, zmq.Again
     end = time.monotonic() + a.duration_s
     while left and time.monotonic() < end:
         for sock, _ in poller.poll(50):
@@ -269,7 +267,9 @@ def _fanout(a) -> int:
                 if lt >= 0 and tseq > lt + 1:
                     gaps += tseq - lt - 1
                 last[i] = (tseq, wall)
-                if len(p) < 5 or crc32(p[:-2]) & 0xFFFF != p[-2] | (p[-1] << 8):
+                try:
+                    peek(p)  # framing and CRC, no decoding
+                except Corrupt:
                     bad += 1
                     continue
                 if a.first <= tseq <= a.last:

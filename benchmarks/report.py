@@ -164,7 +164,7 @@ def section_scan(steps: Steps, out: dict, plan: Plan, models: list) -> None:
 
 
 def section_baselines(steps: Steps, out: dict, models: list) -> None:
-    from services.sensor.skeleton_file import load_recording
+    from bodycast.skeleton_file import load_recording
 
     from .options import kinectron_recording
 

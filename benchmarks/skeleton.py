@@ -31,8 +31,8 @@ from collections import Counter, defaultdict
 
 import numpy as np
 
-from bodycast import skelcodec
-from services.sensor.skeleton_file import load_recording
+from bodycast import skelcodec, skelmetrics
+from bodycast.skeleton_file import load_recording
 
 from .options import input_file, positive_float, positive_int
 from .output import add_json_flag, emit
@@ -67,7 +67,7 @@ def measure(frames: list[tuple[int, list[dict]]], keyframe_interval: int = 30, p
             t_enc += t1 - t0
             if d is None:
                 raise RuntimeError("decoder lost sync on a lossless stream")
-            e = skelcodec.errors(b, d)
+            e = skelmetrics.errors(b, d)
             pe, re, rf = max(pe, e["joint_mm"]), max(re, e["rotation_deg"]), max(rf, e["rotation_full_deg"])
             sizes.append(len(p))
             keys.append(bool(d["keyframe"]))

@@ -7,9 +7,11 @@
   connection's included; plain ``XPUB_VERBOSE`` reports only the last one per prefix) and
   re-sends a latched topic's last message to each new subscriber, unchanged (same transport
   ``tseq``), so subscribers that already had it skip it.
-* :func:`is_repeat` is that skip: a message is a repeat when its ``tseq`` equals the newest one
-  seen (a latched re-send) or is older while stamped no later (the late copy of a message that
-  also came over a faster path; a restarted publisher counts from 1 again but stamps later).
+* :func:`is_repeat` is that skip, by the one duplicate rule (:mod:`bodycast.freshness`, seq = the
+  transport ``tseq``, stamp = the publisher's wall clock): a message is a repeat when its
+  ``tseq`` is the newest one seen or older while stamped no later (a latched re-send; the late
+  copy of a message that also came over a faster path). A restarted publisher counts from 1
+  again but stamps later: not a repeat, even at the very ``tseq`` seen last.
 """
 from __future__ import annotations
 
@@ -17,12 +19,17 @@ from typing import Callable
 
 import zmq
 
+from . import freshness
+
 Frames = list  # [topic, transport, body, *buffers]: what crossed the socket
 
 
 def is_repeat(tseq: int, wall_ns: int, last_tseq: int, last_wall_ns: int) -> bool:
-    """True when (tseq, pub_wall_ns) was already seen, given the newest (tseq, pub_wall_ns) seen."""
-    return tseq == last_tseq or (tseq < last_tseq and wall_ns <= last_wall_ns)
+    """True when (tseq, pub_wall_ns) was already seen, given the newest (tseq, pub_wall_ns) seen
+    (``last_tseq`` < 0: nothing seen yet)."""
+    if last_tseq < 0:
+        return False
+    return freshness.judge(tseq, wall_ns, last_tseq, last_wall_ns).kind == freshness.REPEAT
 
 
 class Latch:

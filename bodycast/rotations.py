@@ -9,11 +9,15 @@ Conventions (every function, unless its name says otherwise):
   columns the rotated X, Y, Z axes;
 * rotation vectors are axis * angle in radians (``*_deg``: degrees).
 
-Everything is vectorised over leading batch dimensions except where a docstring says one vector.
+Everything is vectorised over leading batch dimensions except where a docstring says one vector,
+and the ``*1`` functions at the end: one quaternion as a tuple of floats (the skeleton codec's
+per-frame paths).
 Matrix <-> quaternion and rotation-vector conversions go through scipy where they always did, so
 every caller keeps its numbers bit for bit.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -171,3 +175,60 @@ def dual_quats_wxyz(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     tq = np.concatenate([np.zeros((len(t), 1)), t], 1)
     d = 0.5 * qmul_wxyz(tq, q)
     return q, d
+
+
+# ---------------------------------------------------------------- one quaternion at a time (tuples)
+# The skeleton codec's per-frame paths are plain Python on one xyzw tuple at a time: on 25 joints,
+# numpy's per-call overhead, and above all the cost of bringing its code back into the caches when
+# a process wakes for each frame, outweighs its speed (measured: a cold numpy version took ~2x
+# longer per frame; `bodycast bench latency`). These are the same formulas as the array functions
+# above, on floats; the codec's output depends on their exact arithmetic (its payloads are checked
+# byte for byte in tests/test_skelcodec.py), so change them only with a new wire format.
+_DEG2 = 2.0 * 180.0 / math.pi
+_RAD = math.pi / 180.0
+
+
+def qmul1(a: tuple, b: tuple) -> tuple[float, float, float, float]:
+    """Hamilton product of two xyzw tuples (:func:`qmul`)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def qlog_deg1(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """One unit xyzw quaternion -> its rotation vector in degrees, hemisphere w >= 0 (:func:`qlog_deg`)."""
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)
+    f = _DEG2 * math.atan2(s, w) / s if s > 1e-12 else _DEG2
+    return x * f, y * f, z * f
+
+
+def qexp_deg1(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
+    """One rotation vector in degrees -> unit xyzw tuple (:func:`qexp_deg`)."""
+    wx, wy, wz = rx * _RAD, ry * _RAD, rz * _RAD
+    h = math.sqrt(wx * wx + wy * wy + wz * wz) * 0.5  # half angle
+    s = math.sin(h) / (2.0 * h) if h > 5e-13 else 0.5
+    return wx * s, wy * s, wz * s, math.cos(h)
+
+
+def y_axis1(q: tuple) -> tuple[float, float, float]:
+    """+Y axis of the rotation of one unit xyzw tuple (the second column of :func:`quat_to_mat`)."""
+    x, y, z, w = q
+    return 2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)
+
+
+def shortest_arc1(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float, float]:
+    """xyzw tuple of the smallest rotation taking unit direction a onto unit direction b
+    (:func:`shortest_arc`; opposite directions: a half turn about X x a, or Y x a when a is near
+    X: the codec's choice, part of its wire format)."""
+    d = ax * bx + ay * by + az * bz
+    if d < -1.0 + 1e-12:  # half turn about an axis perpendicular to a
+        cx, cy, cz = (0.0, -az, ay) if abs(ax) < 0.9 else (az, 0.0, -ax)
+        m = math.sqrt(cx * cx + cy * cy + cz * cz)
+        return (cx / m, cy / m, cz / m, 0.0)
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    w = 1.0 + d
+    m = math.sqrt(cx * cx + cy * cy + cz * cz + w * w)
+    return (cx / m, cy / m, cz / m, w / m)

@@ -3,7 +3,8 @@ the body-centred cubic lattice, orientations reduced to what the positions do no
 predicted from the previous frame of the same body, range-coded with adaptive models, a keyframe
 every N frames.
 
-Used by the streamer (:class:`Encoder`) and every receiver (:class:`Decoder`).
+Used by the streamer (:class:`Encoder`) and every receiver (:class:`Decoder`); the errors of a
+decoded frame against its input are measured by :mod:`bodycast.skelmetrics`.
 
 Quantization (the only loss)
 ----------------------------
@@ -93,12 +94,14 @@ Frame layout (bytes)
 
 A delta frame is decodable only right after frame ``seq - 1`` of the same body: a receiver that
 joins late or loses a frame gets ``None`` until the next keyframe (at most ``keyframe_interval``
-frames). A frame up to 2048 seqs behind the last decoded one (a late copy from the second TCP
-path) is ignored without disturbing the state. The decoded ``seq`` counts on across the 13-bit
+frames). A frame up to 2048 seqs behind the last decoded one and stamped no later (a late copy
+from the second TCP path; :mod:`bodycast.freshness`, the one duplicate rule) is ignored without
+disturbing the state. The decoded ``seq`` counts on across the 13-bit
 wrap as a 16-bit number (as format 1's was), so receivers' gap counters work unchanged. Source
 timestamps travel at microsecond resolution (``stamp_ns`` decodes as a multiple of 1000). Corrupt
 input raises :class:`CorruptFrame` with a short ``reason`` for drop counters; :func:`peek` checks
-a frame's framing and CRC without decoding it (relays, light receivers).
+a frame's framing and CRC without decoding it (for what only counts frames: ``bodycast bench
+probe``'s passive receiver).
 
 Transport: net.skeleton has a second endpoint (its registry ``alt_port``), so receivers can take
 every frame over two TCP connections (``two_paths=True`` in :mod:`bodycast.bus`), and
@@ -118,11 +121,12 @@ from math import atan2, cos, isfinite, pi, radians, sin, sqrt
 
 import numpy as np
 
-from .bitio import (CLASS_OF, N_CLASSES, THETA_BITS, TOTAL, BitstreamError, RangeReader, RangeWriter, Table, class_theta,
+from . import freshness
+from .bitio import (CLASS_OF, MAG_CAP, N_CLASSES, THETA_BITS, TOTAL, BitstreamError, RangeReader, RangeWriter, Table, class_theta,
                     ctx_class, ctx_update, geometric_weights, read_uvarint, signed_table, theta_for_mean, unzigzag,
                     write_uvarint, zigzag)
 from .errors import ReasonError
-from .rotations import qmul, rotation_error_deg, shortest_arc
+from .rotations import qexp_deg1, qlog_deg1, qmul1, shortest_arc1, y_axis1
 from .skeleton import MAX_BODIES, N_JOINTS, PARENTS, TOPO_ORDER
 
 FORMAT = 2
@@ -140,8 +144,7 @@ _PAR = [int(p) for p in PARENTS]
 _TOPO = list(TOPO_ORDER)
 _STATE2 = [2] * N_JOINTS
 _COS_TWIST = cos(radians(TWIST_AXIS_DEG))
-_DEG2 = 2.0 * 180.0 / pi
-_RAD = pi / 180.0
+_MAG16_CAP = MAG_CAP << 4
 # context defaults after a keyframe (16 x mean magnitude): positions in doubled lattice units
 _A_POS, _A_TWIST, _A_FULL, _A_DT = 64, 32, 32, 16
 
@@ -188,68 +191,26 @@ def _twist_model(n: int) -> tuple[Table, list]:
     return m
 
 
-# ---------------------------------------------------------------- scalar quaternion paths
-# The per-frame paths below are plain Python on lists of ints and floats: on small arrays
-# (25 joints) numpy's per-call overhead, and above all the cost of bringing its code back into
-# the caches when a process wakes for each frame, outweighs its speed (measured: a cold numpy
-# version took ~2x longer per frame than this one; `bodycast bench latency`). So the quaternion
-# helpers below are deliberate scalar copies of bodycast.rotations' qlog_deg, qexp_deg, qmul and
-# shortest_arc (same formulas, one xyzw tuple at a time), kept beside the codec they serve.
-
-def _qlog1(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
-    """One unit xyzw quaternion -> its rotation vector in degrees (:func:`bodycast.rotations.qlog_deg`)."""
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    s = sqrt(x * x + y * y + z * z)
-    f = _DEG2 * atan2(s, w) / s if s > 1e-12 else _DEG2
-    return x * f, y * f, z * f
-
-
-def _qexp1(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
-    """A rotation vector in degrees -> unit xyzw quaternion (:func:`bodycast.rotations.qexp_deg`)."""
-    wx, wy, wz = rx * _RAD, ry * _RAD, rz * _RAD
-    h = sqrt(wx * wx + wy * wy + wz * wz) * 0.5  # half angle
-    s = sin(h) / (2.0 * h) if h > 5e-13 else 0.5
-    return wx * s, wy * s, wz * s, cos(h)
-
-
-def _qmul1(a, b) -> tuple[float, float, float, float]:
-    """Hamilton product of two xyzw tuples (:func:`bodycast.rotations.qmul`)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
-
-
-def _yaxis(q) -> tuple[float, float, float]:
-    """+Y axis of the rotation of a unit xyzw quaternion (the second column of its matrix)."""
-    x, y, z, w = q
-    return 2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)
-
+# ---------------------------------------------------------------- joint frames
+# The per-frame paths below are plain Python on lists of ints and floats, one xyzw tuple at a
+# time (bodycast.rotations' ``*1`` functions say why).
 
 def _ref(D: list, j: int, parent_q) -> tuple:
     """Reference frame of joint j's twist: ``parent_q`` (identity for the root) carried by the
-    shortest arc from its +Y onto the bone of j in the doubled lattice coordinates ``D``
-    (:func:`bodycast.rotations.shortest_arc`, antiparallel case about a fixed perpendicular)."""
+    shortest arc from its +Y onto the bone of j in the doubled lattice coordinates ``D``."""
     p = _PAR[j]
     i, k = (3 * j, 3 * p) if p >= 0 else (3, 0)  # the root's bone: SpineBase -> SpineMid
     bx, by, bz = D[i] - D[k], D[i + 1] - D[k + 1], D[i + 2] - D[k + 2]
     if not (bx or by or bz):
         return parent_q
     n = sqrt(bx * bx + by * by + bz * bz)
-    bx, by, bz = bx / n, by / n, bz / n
-    ax, ay, az = _yaxis(parent_q)
-    d = ax * bx + ay * by + az * bz
-    if d < -1.0 + 1e-12:  # half turn about an axis perpendicular to a
-        cx, cy, cz = (0.0, -az, ay) if abs(ax) < 0.9 else (az, 0.0, -ax)
-        m = sqrt(cx * cx + cy * cy + cz * cz)
-        arc = (cx / m, cy / m, cz / m, 0.0)
-    else:
-        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-        w = 1.0 + d
-        m = sqrt(cx * cx + cy * cy + cz * cz + w * w)
-        arc = (cx / m, cy / m, cz / m, w / m)
-    return _qmul1(arc, parent_q)
+    return qmul1(shortest_arc1(*y_axis1(parent_q), bx / n, by / n, bz / n), parent_q)
+
+
+def _twisted(ref: tuple, s: float, c: float) -> tuple:
+    """``ref * (0, s, 0, c)``: the frame ``ref`` turned about its +Y (s, c = sin, cos of half the twist)."""
+    rx, ry, rz, rw = ref
+    return (rx * c - rz * s, ry * c + rw * s, rz * c + rx * s, rw * c - ry * s)
 
 
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
@@ -319,9 +280,27 @@ def _orientations(body: dict, pos_m: list) -> tuple[list, tuple, tuple]:
         i, k = (3 * j, 3 * p) if p >= 0 else (3, 0)
         bx, by, bz = pos_m[i] - pos_m[k], pos_m[i + 1] - pos_m[k + 1], pos_m[i + 2] - pos_m[k + 2]
         bn = sqrt(bx * bx + by * by + bz * bz)
-        ax, ay, az = _yaxis(qj)
+        ax, ay, az = y_axis1(qj)
         twistable.append(bn > 1e-6 and (ax * bx + ay * by + az * bz) >= _COS_TWIST * bn)
     return q, tuple(mask), tuple(twistable)
+
+
+# ---------------------------------------------------------------- position contexts
+def _position_tables(ctx: list, now: list, j: int) -> tuple[Table, Table, Table]:
+    """BCC tables of joint j's position residual: its context ``ctx[j]`` (own history) moved 1/4
+    of the way to its parent's residual magnitude in this frame, ``now[parent]`` (coded just before)."""
+    a = ctx[j]
+    p = _PAR[j]
+    return _BCC[CLASS_OF[a + ((now[p] - a) >> 2) if p >= 0 else a]]
+
+
+def _position_seen(ctx: list, now: list, j: int, dx: int, dy: int, dz: int) -> None:
+    """After joint j's residual (dx, dy, dz): its magnitude (16x the mean of the three, capped
+    as :func:`bodycast.bitio.ctx_update` caps it) into ``now[j]`` for its children, and its context
+    updated."""
+    m16 = ((abs(dx) + abs(dy) + abs(dz)) << 4) // 3
+    now[j] = m16 if m16 < _MAG16_CAP else _MAG16_CAP
+    ctx[j] = ctx_update(ctx[j], m16)
 
 
 # ---------------------------------------------------------------- BCC residual coding
@@ -517,10 +496,10 @@ class Encoder:
                 if modes[j] == TWIST:
                     rw.put(utab, k[j])
                 elif modes[j] == FULL:
-                    K = [round(c / rs) for c in _qlog1(*q[j])]
+                    K = [round(c / rs) for c in qlog_deg1(*q[j])]
                     for v in K:
                         rw.value(_KEY_SIGNED, zigzag(v))
-                    rx, ry, rz, rw_ = _qexp1(K[0] * rs, K[1] * rs, K[2] * rs)
+                    rx, ry, rz, rw_ = qexp_deg1(K[0] * rs, K[1] * rs, K[2] * rs)
                     Rinv[j] = (-rx, -ry, -rz, rw_)
         self._bodies[bid] = _EncState(tid, has_or, seq, 0, stamp_us, unit, 0, R, list(state), mask, modes, k, Rinv, A,
                                       [_A_POS] * N_JOINTS + [_A_FULL if has_or and modes[j] == FULL else _A_TWIST
@@ -549,16 +528,15 @@ class Encoder:
                 r_w = rw * w + rx * x + ry * y + rz * z
                 kj = round(2.0 * atan2(r_y, r_w) * turn) % n
                 k[j] = kj
-                s, c = sc[kj]
-                frame[j] = (rx * c - rz * s, ry * c + rw * s, rz * c + rx * s, rw * c - ry * s)  # ref * (0, s, 0, c)
+                frame[j] = _twisted(ref, *sc[kj])
             elif m == FULL:
                 if key:
-                    K = [round(v / rs) for v in _qlog1(*q[j])]
-                    frame[j] = _qexp1(K[0] * rs, K[1] * rs, K[2] * rs)
+                    K = [round(v / rs) for v in qlog_deg1(*q[j])]
+                    frame[j] = qexp_deg1(K[0] * rs, K[1] * rs, K[2] * rs)
                 else:
                     i = 3 * j
                     Rk = (-Rinv[j][0], -Rinv[j][1], -Rinv[j][2], Rinv[j][3])
-                    frame[j] = _qmul1(Rk, _qexp1(A[i] * rs, A[i + 1] * rs, A[i + 2] * rs))
+                    frame[j] = qmul1(Rk, qexp_deg1(A[i] * rs, A[i + 1] * rs, A[i + 2] * rs))
             else:
                 frame[j] = ref
         return frame
@@ -588,9 +566,7 @@ class Encoder:
         for j in _TOPO:
             i = 3 * j
             dx, dy, dz = R[i] - Ro[i], R[i + 1] - Ro[i + 1], R[i + 2] - Ro[i + 2]
-            a = ctx[j]
-            p = _PAR[j]
-            parity, even, odd = _BCC[CLASS_OF[a + ((now[p] - a) >> 2) if p >= 0 else a]]  # own history, 1/4 parent's residual now
+            parity, even, odd = _position_tables(ctx, now, j)
             b = dx & 1
             syms.append((parity.freq[b], parity.cum[b]))
             t = odd if b else even
@@ -605,11 +581,7 @@ class Encoder:
                     trace.append((("pos", j, c, b), h))
             if trace is not None:
                 trace.append((("parity", j), b))
-            m16 = ((abs(dx) + abs(dy) + abs(dz)) << 4) // 3
-            if m16 > 1024:
-                m16 = 1024
-            now[j] = m16
-            ctx[j] = a + ((m16 - a) >> 2)  # bitio.ctx_update
+            _position_seen(ctx, now, j, dx, dy, dz)
         if st.has_orientation:
             n = self.twist_steps
             half = n // 2
@@ -618,7 +590,7 @@ class Encoder:
             A = list(st.A)
             for j in range(N_JOINTS):
                 if st.modes[j] == FULL:
-                    rx, ry, rz = _qlog1(*_qmul1(st.Rinv[j], q[j]))  # keyframe rotation^-1 * q
+                    rx, ry, rz = qlog_deg1(*qmul1(st.Rinv[j], q[j]))  # keyframe rotation^-1 * q
                     i = 3 * j
                     A[i], A[i + 1], A[i + 2] = round(rx / rs), round(ry / rs), round(rz / rs)
             k_old = st.k
@@ -728,6 +700,13 @@ def _check(payload) -> bytes:
     return b
 
 
+def _judge(seq: int, stamp_us: int, st: _DecState) -> freshness.Verdict:
+    """The duplicate rule (:mod:`bodycast.freshness`) on a frame (13-bit wire seq, stamp in us)
+    against the body's last decoded one: up to ``STALE_WINDOW`` seqs behind it and stamped no
+    later is a repeat."""
+    return freshness.judge(seq, stamp_us, st.seq, st.stamp_us, modulus=SEQ_MOD, window=STALE_WINDOW)
+
+
 class Decoder:
     """Payload bytes -> body dict, keeping per-body prediction state.
 
@@ -790,7 +769,7 @@ class Decoder:
     def _keyframe(self, b, pos, end, bid, seq, has_or):
         stamp_us, pos = read_uvarint(b, pos, end)
         old = self._bodies.get(bid)
-        if old is not None and (old.seq - seq) % SEQ_MOD <= STALE_WINDOW and stamp_us <= old.stamp_us:
+        if old is not None and _judge(seq, stamp_us, old).kind == freshness.REPEAT:
             self.waiting["duplicate"] += 1  # late copy of a keyframe we are past (a restart stamps later)
             return None
         tid, pos = read_uvarint(b, pos, end)
@@ -827,7 +806,7 @@ class Decoder:
                     k[j] = rr.get(utab)
                 elif modes[j] == FULL:
                     K = [unzigzag(rr.value(_KEY_SIGNED)) for _ in range(3)]
-                    Rkey[j] = _qexp1(K[0] * rot_step, K[1] * rot_step, K[2] * rot_step)
+                    Rkey[j] = qexp_deg1(K[0] * rot_step, K[1] * rot_step, K[2] * rot_step)
         rr.finish()
         if not R[0] & 1 == R[1] & 1 == R[2] & 1:
             raise CorruptFrame("bad_bitstream", "root off the lattice")
@@ -843,7 +822,9 @@ class Decoder:
         if st is None:
             self.waiting["no_keyframe"] += 1
             return None
-        if (st.seq - seq) % SEQ_MOD <= STALE_WINDOW:
+        # a delta's stamp is known only once decoded; a restarted encoder starts with a keyframe, so
+        # a delta at or behind the last one is judged as stamped no later: never a restart
+        if _judge(seq, st.stamp_us, st).kind == freshness.REPEAT:
             self.waiting["duplicate"] += 1  # a copy we have (redundant paths) or an older frame
             return None
         if seq != (st.seq + 1) % SEQ_MOD or has_or != st.has_orientation:
@@ -863,9 +844,7 @@ class Decoder:
         R = list(st.R)
         now = [0] * N_JOINTS
         for j in _TOPO:
-            a = ctx[j]
-            p = _PAR[j]
-            parity, even, odd = _BCC[CLASS_OF[a + ((now[p] - a) >> 2) if p >= 0 else a]]  # own history, 1/4 parent's residual now
+            parity, even, odd = _position_tables(ctx, now, j)
             b = rr.get(parity)
             mx, my, mz = rr.values(odd if b else even, 3)
             dx = 2 * (mx >> 1 if not mx & 1 else -((mx + 1) >> 1)) + b  # 2 unzigzag(m) + b
@@ -875,11 +854,7 @@ class Decoder:
             R[i] += dx
             R[i + 1] += dy
             R[i + 2] += dz
-            m16 = ((abs(dx) + abs(dy) + abs(dz)) << 4) // 3
-            if m16 > 1024:
-                m16 = 1024
-            now[j] = m16
-            ctx[j] = a + ((m16 - a) >> 2)  # bitio.ctx_update
+            _position_seen(ctx, now, j, dx, dy, dz)
         k = A = None
         if has_or:
             n = st.twist_steps
@@ -920,14 +895,12 @@ class Decoder:
                 m = st.modes[j]
                 if m == FULL:
                     a = 3 * j
-                    f = _qmul1(st.Rkey[j], _qexp1(st.A[a] * rs, st.A[a + 1] * rs, st.A[a + 2] * rs))
+                    f = qmul1(st.Rkey[j], qexp_deg1(st.A[a] * rs, st.A[a + 1] * rs, st.A[a + 2] * rs))
                     q[4 * j:4 * j + 4] = f
                 else:
                     ref = _ref(D, j, frame[p] if p >= 0 else _IDENTITY)
                     if m == TWIST:
-                        s, c = sc[st.k[j]]
-                        rx, ry, rz, rw = ref
-                        f = (rx * c - rz * s, ry * c + rw * s, rz * c + rx * s, rw * c - ry * s)
+                        f = _twisted(ref, *sc[st.k[j]])
                         q[4 * j:4 * j + 4] = f
                         derived[j] = True
                     else:
@@ -941,38 +914,3 @@ class Decoder:
                 "seq": st.seq, "keyframe": key, "gone": False, "has_orientation": st.has_orientation,
                 "position_m": np.array([v * h for v in D], np.float32).reshape(N_JOINTS, 3),
                 "orientation_xyzw": orient, "swing_from_bone": derived, "tracking_state": np.array(st.state, np.uint8)}
-
-
-# ---------------------------------------------------------------- errors against the input
-def errors(body: dict, decoded: dict) -> dict:
-    """Largest errors of one decoded frame against its float input: ``joint_mm``; ``rotation_deg``
-    on what is sent (twist joints: the twist error, i.e. the rotation error once the input's +Y is
-    carried onto the decoded +Y by the shortest arc; full joints: the whole rotation error);
-    ``rotation_full_deg``: the whole rotation error of every live joint against the input (twist
-    joints add the decoded bone direction's own error). Rotation figures are 0 without
-    orientations."""
-    pe = float(np.linalg.norm(np.asarray(body["position_m"], np.float64) - decoded["position_m"], axis=1).max() * 1000)
-    sent = full = 0.0
-    if body.get("has_orientation"):
-        q = np.asarray(body["orientation_xyzw"], np.float64)
-        live = np.linalg.norm(q, axis=1) >= 0.5
-        if live.any():
-            d = decoded["orientation_xyzw"].astype(np.float64)
-            full = float(rotation_error_deg(q[live], d[live]).max())
-            aligned = q.copy()
-            for j in np.flatnonzero(decoded.get("swing_from_bone", np.zeros(N_JOINTS, bool)) & live):
-                aligned[j] = _align_y(q[j] / np.linalg.norm(q[j]), d[j])
-            sent = float(rotation_error_deg(aligned[live], d[live]).max())
-    return {"joint_mm": pe, "rotation_deg": sent, "rotation_full_deg": full}
-
-
-def _align_y(q: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """q (4,) premultiplied by the shortest arc that takes its +Y onto target's +Y."""
-    return qmul(shortest_arc(np.array(_yaxis(q)), np.array(_yaxis(target / np.linalg.norm(target)))), q)
-
-
-def max_errors(body: dict, decoded: dict) -> tuple[float, float]:
-    """(max joint position error in mm, max rotation error in degrees on what is sent; 0 without
-    orientations) of one decoded frame against its float input (:func:`errors`)."""
-    e = errors(body, decoded)
-    return e["joint_mm"], e["rotation_deg"]

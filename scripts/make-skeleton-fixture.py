@@ -5,7 +5,8 @@ Kinect v2 gives it, for the skeleton codec's tests (they run without ``../shared
 The body is the synthetic sensor's (``services/sensor/synthetic``: the MakeHuman person posed by
 the scripted session's motion phase, elbows and shoulders moving), its joints jittered by 3 mm as
 a Kinect's are; orientations follow Kinect's convention (+Y along the bone ending at the joint,
-zero quaternions on the leaves); a few joints are inferred (state 1) in frames 40-59. Run once;
+of the jittered positions, as a Kinect computes them; zero quaternions on the leaves); a few
+joints are inferred (state 1) in frames 40-59. Run once;
 the file is committed (the codec test keeps a digest of its payloads, so it must not change)::
 
     .venv/bin/python scripts/make-skeleton-fixture.py      # a few seconds
@@ -24,12 +25,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT)]
 
 
+from bodycast.rotations import qmul, quat_to_mat, shortest_arc  # noqa: E402
+from bodycast.skeleton import LEAVES, PARENTS  # noqa: E402
 from services.sensor.synthetic import imperfections as imp  # noqa: E402
 from services.sensor.synthetic.rig import quats_xyzw  # noqa: E402
 from services.sensor.synthetic.session import SyntheticSource  # noqa: E402
 
 N_FRAMES, FPS, T0_S = 120, 30.0, 10.5  # the motion phase starts at 9 s
-START_NS = 1_700_000_000_000_000_000
+START_NS = 1_700_000_000_000_001_000  # off the 10 us grid: stamps in us from the first frame
 
 
 def main() -> None:
@@ -38,8 +41,15 @@ def main() -> None:
     pos, quat, state, stamps = [], [], [], []
     for k in range(N_FRAMES):
         placed, _, _ = src.state(T0_S + k / FPS)
-        pos.append(imp.jitter(placed.joints, rng).astype(np.float32))
-        quat.append(quats_xyzw(placed.joint_rot))
+        p = imp.jitter(placed.joints, rng).astype(np.float32)
+        q = quats_xyzw(placed.joint_rot).astype(np.float64)
+        P = p.astype(np.float64)
+        for j in range(25):  # +Y onto the jittered bone (the root's: SpineBase -> SpineMid)
+            if j not in LEAVES:
+                bone = P[1] - P[0] if PARENTS[j] < 0 else P[j] - P[PARENTS[j]]
+                q[j] = qmul(shortest_arc(quat_to_mat(q[j])[:, 1], bone), q[j])
+        pos.append(p)
+        quat.append(q.astype(np.float32))
         st = np.full(25, 2, np.uint8)
         if 40 <= k < 60:
             st[[7, 11, 21]] = 1  # hands inferred for a while

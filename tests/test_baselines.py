@@ -244,7 +244,7 @@ def test_zstd_stream_shares_context_across_frames():
 @needs_data(KINECTRON)
 def test_skeleton_baselines_on_the_kinect_recording():
     from benchmarks.skeleton import measure
-    from services.sensor.skeleton_file import load_recording
+    from bodycast.skeleton_file import load_recording
 
     frames = load_recording(data_path(KINECTRON))
     r = bl.skeleton_baselines(frames)

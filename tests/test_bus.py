@@ -159,6 +159,31 @@ def test_publisher_restart_is_not_a_drop(buses):
     assert sb.drops.total() == 0 and sub.lost_at == 0.0
 
 
+def test_a_restarted_publisher_at_the_last_seen_tseq_is_delivered(buses):
+    """The duplicate rule (bodycast.freshness): a message at the newest tseq seen but stamped later
+    is a restart, not a repeat (the old rule dropped it: a publisher that sent one message,
+    restarted and sent one again lost that message as a "duplicate")."""
+    pb, sb = buses("streamer"), buses("viewer")
+    pub = pb.publisher("net.skeleton", endpoint=ep(8))
+    sub = sb.subscribe("net.skeleton", endpoint=ep(8))
+    h.wait_subscribers(pb, pub)
+    got = []
+    pub.publish(h.sample("net_skeleton"), seq=0)
+    pump([pb, sb], lambda: got, collect=got)
+    pub.close()
+    del pb.pubs["net.skeleton"]
+    pub2 = pb.publisher("net.skeleton", endpoint=ep(8))
+    end = time.monotonic() + 5
+    while len(got) < 2:
+        assert time.monotonic() < end, "the restarted publisher's message never came through"
+        pub2.tseq = 0  # every try is the restarted publisher's first message: tseq 1 again
+        pub2.publish(h.sample("net_skeleton"), seq=0)
+        for _ in range(4):
+            pb.poll(5)
+            got += sb.poll(5)
+    assert [m.transport["seq"] for m in got[:2]] == [1, 1] and sub.stats.duplicates == 0
+
+
 def test_publisher_counts_its_subscribers_exactly(buses):
     """has_subscribers says whether anyone listens (the segmenter meshes scan.view only then): every
     subscribe and every unsubscribe, a closed connection's included, is counted."""

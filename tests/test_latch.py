@@ -24,6 +24,7 @@ def test_repeat_rule():
     assert is_repeat(4, 90, 5, 100)  # the late copy over the slower path
     assert not is_repeat(6, 110, 5, 100)  # the next message
     assert not is_repeat(1, 200, 5, 100)  # a restarted publisher: counts from 1, stamps later
+    assert not is_repeat(5, 200, 5, 100)  # ... even when it reaches the tseq seen last (bodycast.freshness)
     assert not is_repeat(0, 0, -1, 0)  # the first message
 
 

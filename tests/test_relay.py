@@ -11,7 +11,7 @@ import helpers_bus as h
 import helpers_streamer as hs
 from bodycast import registry, scancodec, service, skelcodec
 from bodycast.bus import Bus, receiver_hook
-from services.sensor.skeleton_file import load_recording
+from bodycast.skeleton_file import load_recording
 from bodycast.demo_person import scan_like
 from services.streamer.stream import net_scan_fields
 

@@ -11,7 +11,7 @@ import pytest
 import helpers_bus as h
 from bodycast import codec, mcapio, registry
 from bodycast.bus import Bus
-from services.sensor.skeleton_file import SkeletonFileSource
+from services.sensor.skeleton_source import SkeletonFileSource
 
 from helpers_data import GESTURES, K4A_MKV, KINECTRON, data_path, needs_data
 

@@ -1,17 +1,28 @@
-"""bodycast.skelcodec on the real Kinect v2 recordings: size, error bounds, what the orientations
-keep, loss, corruption, the frame format."""
+"""bodycast.skelcodec: size, error bounds, what the orientations keep, loss, corruption, the frame
+format, and its exact bytes.
+
+Most tests run on a synthetic recording (tests/recordings/synthetic-skeleton.npz, made by
+scripts/make-skeleton-fixture.py: the synthetic sensor's moving body with Kinect-style
+orientations and jitter), so they need nothing outside the repository; the sizes and the twist
+convention are also checked on the real Kinect v2 recordings of ``../shared`` when present.
+"""
 from __future__ import annotations
 
+import hashlib
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bodycast import rotations, skelcodec
 from bodycast.skeleton import LEAVES, PARENTS
-from services.sensor.skeleton_file import load_recording
+from bodycast.skeleton_file import load_recording
+from bodycast.skelmetrics import errors, max_errors
 
 from helpers_data import shared_data
+
+SYNTHETIC = Path(__file__).parent / "recordings" / "synthetic-skeleton.npz"
 
 FILES = ["recorded_skeleton.json", "Ges01_wavehand.csv", "Ges02_balancinghands.csv", "Ges03_drawlines.csv",
          "Ges04_comehere.csv"]
@@ -33,6 +44,48 @@ def kinectron(recordings):
     return recordings["recorded_skeleton.json"]
 
 
+def synthetic_recording(has_orientation: bool = True) -> list[tuple[int, list[dict]]]:
+    """[(stamp_ns, [body])] of the synthetic recording, as load_recording gives a file's."""
+    z = np.load(SYNTHETIC)
+    out = []
+    for s, p, q, t in zip(z["stamp_ns"], z["position_m"], z["orientation_xyzw"], z["tracking_state"]):
+        if not has_orientation:
+            q = np.zeros_like(q)
+        out.append((int(s), [{"tracking_id": 7, "body_number": 0, "position_m": p, "orientation_xyzw": q,
+                              "tracking_state": t, "has_orientation": has_orientation}]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    return synthetic_recording()
+
+
+@pytest.fixture(params=["synthetic", "kinectron"])
+def oriented(request):
+    """A recording with Kinect orientations: the synthetic one, and the real one when present."""
+    return request.getfixturevalue(request.param)
+
+
+# payloads of the synthetic recording (sha256 of each payload's 2-byte length and bytes, in order),
+# recorded before the codec's helpers and metrics moved out (issue 25): a refactor must not move a bit
+DIGESTS = {"default": "2e7ba864f2e50638502c070cffe6362793e6b2089eea8ca2274a8fcf84554985",
+           "whole": "a407d06c428afa4781fb6785d39140adfdc4c0e47c53e9126566a22ef78a276d",
+           "positions_only": "450a0b630c8f10c059ac1a8222dd0e5369643578221c99dfde9f5543deb34f4d"}
+
+
+@pytest.mark.parametrize("case", sorted(DIGESTS))
+def test_payloads_are_byte_exact(case):
+    frames = synthetic_recording(has_orientation=case != "positions_only")
+    enc, dec = skelcodec.Encoder(derive_swing=case != "whole"), skelcodec.Decoder()
+    h = hashlib.sha256()
+    for stamp, bodies in frames:
+        p = enc.encode(bodies[0], stamp)
+        assert dec.decode(p) is not None
+        h.update(len(p).to_bytes(2, "little") + p)
+    assert h.hexdigest() == DIGESTS[case]
+
+
 def _round_trip(frames, keyframe_interval: int = 30, **kw) -> dict:
     """Every body of every frame through one Encoder and Decoder: payload count, mean bytes, and the
     largest joint (mm) and rotation (deg; on what is sent, and whole) errors against the float input."""
@@ -43,11 +96,21 @@ def _round_trip(frames, keyframe_interval: int = 30, **kw) -> dict:
             p = enc.encode(b, stamp)
             d = dec.decode(p)
             assert d is not None, "decoder lost sync on a lossless stream"
-            e = skelcodec.errors(b, d)
+            e = errors(b, d)
             pe, re, rf = max(pe, e["joint_mm"]), max(re, e["rotation_deg"]), max(rf, e["rotation_full_deg"])
             sizes.append(len(p))
     return {"frames": len(sizes), "bytes_per_frame_mean": float(np.mean(sizes)), "max_joint_error_mm": pe,
             "max_rotation_error_deg": re, "max_rotation_full_error_deg": rf}
+
+
+def test_synthetic_round_trip_within_bounds(synthetic):
+    r = _round_trip(synthetic, keyframe_interval=30)
+    assert r["frames"] == len(synthetic)
+    assert r["max_joint_error_mm"] <= POS_BOUND_MM and 0.5 < r["max_rotation_error_deg"] <= ROT_BOUND_DEG, r
+    assert r["bytes_per_frame_mean"] <= 60, r  # the real recording: 45.9 (test below)
+    p = _round_trip(synthetic_recording(has_orientation=False), keyframe_interval=30)
+    assert p["max_joint_error_mm"] <= POS_BOUND_MM and p["max_rotation_error_deg"] == 0, p
+    assert p["bytes_per_frame_mean"] < r["bytes_per_frame_mean"], (p, r)
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -61,17 +124,17 @@ def test_real_recording_round_trip_within_bounds(recordings, name):
         assert r["max_rotation_error_deg"] > 0.5  # orientations really coded, on a 1.74 deg lattice
 
 
-def test_whole_orientations_when_asked(kinectron):
-    r = _round_trip(kinectron, derive_swing=False)
+def test_whole_orientations_when_asked(oriented):
+    r = _round_trip(oriented, derive_swing=False)
     assert r["max_rotation_full_error_deg"] <= 0.87 + 1e-3 and r["max_joint_error_mm"] <= POS_BOUND_MM, r
     assert r["bytes_per_frame_mean"] <= 70, r
 
 
-def test_twist_orientations_keep_kinects_convention(kinectron):
+def test_twist_orientations_keep_kinects_convention(oriented):
     """Kinect's orientation +Y runs along the bone ending at the joint: the decoded +Y is the
     decoded bone, and the twist about it is within the bound, whatever the bone's own error."""
     enc, dec = skelcodec.Encoder(30), skelcodec.Decoder()
-    for stamp, bodies in kinectron[:60]:
+    for stamp, bodies in oriented[:60]:
         b = bodies[0]
         d = dec.decode(enc.encode(b, stamp))
         assert d["swing_from_bone"][LIVE].all() and not d["swing_from_bone"][list(LEAVES)].any()
@@ -80,13 +143,13 @@ def test_twist_orientations_keep_kinects_convention(kinectron):
             bone = P[1] - P[0] if j == 0 else P[j] - P[PARENTS[j]]
             y = rotations.quat_to_mat(d["orientation_xyzw"][j].astype(np.float64))[:, 1]
             assert np.degrees(np.arccos(min(1.0, y @ bone / np.linalg.norm(bone)))) < 0.05
-        assert skelcodec.errors(b, d)["rotation_deg"] <= enc.max_twist_error_deg + 1e-3
+        assert errors(b, d)["rotation_deg"] <= enc.max_twist_error_deg + 1e-3
 
 
-def test_a_joint_leaving_its_bone_forces_a_keyframe_and_goes_whole(kinectron):
+def test_a_joint_leaving_its_bone_forces_a_keyframe_and_goes_whole(synthetic):
     enc, dec = skelcodec.Encoder(30), skelcodec.Decoder()
     tilt = rotations.qexp_deg(np.array([25.0, 0, 0]))  # +Y tilted 25 deg off the bone
-    for i, (stamp, bodies) in enumerate(kinectron[:12]):
+    for i, (stamp, bodies) in enumerate(synthetic[:12]):
         b = bodies[0]
         if i >= 5:
             q = np.asarray(b["orientation_xyzw"], np.float64).copy()
@@ -95,7 +158,7 @@ def test_a_joint_leaving_its_bone_forces_a_keyframe_and_goes_whole(kinectron):
         d = dec.decode(enc.encode(b, stamp))
         assert d["keyframe"] == (i in (0, 5)), i
         assert bool(d["swing_from_bone"][5]) == (i < 5) and d["swing_from_bone"][4]
-        e = skelcodec.errors(b, d)
+        e = errors(b, d)
         assert e["rotation_deg"] <= ROT_BOUND_DEG and e["joint_mm"] <= POS_BOUND_MM
         if i >= 5:
             err5 = rotations.rotation_error_deg(np.asarray(b["orientation_xyzw"][5], np.float64),
@@ -103,9 +166,9 @@ def test_a_joint_leaving_its_bone_forces_a_keyframe_and_goes_whole(kinectron):
             assert err5 <= 0.87 + 1e-3  # that joint's whole rotation
 
 
-def test_decoded_fields_match_input(kinectron):
+def test_decoded_fields_match_input(synthetic):
     enc, dec = skelcodec.Encoder(10), skelcodec.Decoder()
-    for i, (stamp, bodies) in enumerate(kinectron[:40]):
+    for i, (stamp, bodies) in enumerate(synthetic[:40]):
         b = bodies[0]
         d = dec.decode(enc.encode(b, stamp))
         assert d["body_id"] == d["body_number"] == b["body_number"]
@@ -122,7 +185,7 @@ def test_decoded_fields_match_input(kinectron):
         assert np.allclose(np.linalg.norm(d["orientation_xyzw"][LIVE], axis=1), 1, atol=1e-5)
 
 
-def test_stamps_at_any_resolution(kinectron):
+def test_stamps_at_any_resolution(synthetic):
     """Millisecond stamps travel in millisecond units; a stamp off that grid forces a keyframe and
     comes through exactly; so do microsecond stamps, a pause of 100 s, and a jump of two days (past
     what a delta frame's time step can say: a keyframe)."""
@@ -133,21 +196,21 @@ def test_stamps_at_any_resolution(kinectron):
                                                           t1 + 100 * 10 ** 9, t1 + 86_400 * 10 ** 9 * 2]
     keys = []
     for i, s in enumerate(stamps):
-        d = dec.decode(enc.encode(kinectron[i][1][0], s))
+        d = dec.decode(enc.encode(synthetic[i][1][0], s))
         assert d["stamp_ns"] == s
         keys.append(d["keyframe"])
     assert keys == [True] + [False] * 5 + [True, False, False, False, True]
     with pytest.raises(ValueError):
-        enc.encode(kinectron[0][1][0], -5)
+        enc.encode(synthetic[0][1][0], -5)
 
 
-def test_tracking_state_changes_are_sent(recordings):
-    frames = recordings["Ges01_wavehand.csv"]
+def test_tracking_state_changes_are_sent():
+    frames = synthetic_recording(has_orientation=False)
     states = {tuple(b[0]["tracking_state"]) for _, b in frames}
     enc, dec = skelcodec.Encoder(1000), skelcodec.Decoder()
     for stamp, bodies in frames:
         np.testing.assert_array_equal(dec.decode(enc.encode(bodies[0], stamp))["tracking_state"], bodies[0]["tracking_state"])
-    assert len(states) >= 1
+    assert len(states) == 2  # some joints inferred for a while
     b = dict(frames[0][1][0])
     for i in range(3):
         st = np.full(25, 2, np.uint8)
@@ -156,14 +219,14 @@ def test_tracking_state_changes_are_sent(recordings):
         np.testing.assert_array_equal(d["tracking_state"], st)
 
 
-def test_q_and_minus_q_give_the_same_frame(kinectron):
-    stamp, bodies = kinectron[5]
+def test_q_and_minus_q_give_the_same_frame(oriented):
+    stamp, bodies = oriented[5]
     b = dict(bodies[0])
     neg = dict(b, orientation_xyzw=-b["orientation_xyzw"])
     assert skelcodec.Encoder().encode(b, stamp) == skelcodec.Encoder().encode(neg, stamp)
     for whole in (False, True):
         e1, e2 = skelcodec.Encoder(derive_swing=not whole), skelcodec.Encoder(derive_swing=not whole)
-        for s, bs in kinectron[:8]:
+        for s, bs in oriented[:8]:
             assert e1.encode(bs[0], s) == e2.encode(dict(bs[0], orientation_xyzw=-bs[0]["orientation_xyzw"]), s)
 
 
@@ -195,19 +258,19 @@ def test_rotation_bound_holds_for_random_and_flipping_rotations():
                     orientation_xyzw=qs.astype(np.float32))
         d = dec.decode(enc.encode(body, 1_000_000_000 + t * 33_333_333))
         assert not d["swing_from_bone"].any()
-        pe, re = skelcodec.max_errors(body, d)
+        pe, re = max_errors(body, d)
         assert pe <= POS_BOUND_MM
         worst = max(worst, re)
     assert worst <= ROT_BOUND_DEG
     assert worst > 0.3  # the lattice really is ~1 deg
 
 
-def test_twist_bound_holds_for_flipping_twists(kinectron):
+def test_twist_bound_holds_for_flipping_twists(synthetic):
     """Kinect's twist flips (up to 176 deg between frames) about bones that keep their direction."""
     rng = np.random.default_rng(4)
     enc, dec = skelcodec.Encoder(15), skelcodec.Decoder()
     worst = 0.0
-    for stamp, bodies in kinectron[:90]:
+    for stamp, bodies in synthetic[:90]:
         b = bodies[0]
         q = np.asarray(b["orientation_xyzw"], np.float64).copy()
         ang = rng.choice([0.0, 176.0, -176.0, 90.0], size=len(LIVE)) + rng.normal(0, 20, len(LIVE))
@@ -216,12 +279,12 @@ def test_twist_bound_holds_for_flipping_twists(kinectron):
         b = dict(b, orientation_xyzw=q.astype(np.float32))
         d = dec.decode(enc.encode(b, stamp))
         assert d["swing_from_bone"][LIVE].all()
-        worst = max(worst, skelcodec.errors(b, d)["rotation_deg"])
+        worst = max(worst, errors(b, d)["rotation_deg"])
     assert 0.3 < worst <= enc.max_twist_error_deg + 1e-3
 
 
-def test_positions_only_source(recordings):
-    stamp, bodies = recordings["Ges02_balancinghands.csv"][0]
+def test_positions_only_source():
+    stamp, bodies = synthetic_recording(has_orientation=False)[0]
     assert not bodies[0]["has_orientation"]
     d = skelcodec.Decoder().decode(skelcodec.Encoder().encode(bodies[0], stamp))
     assert not d["has_orientation"] and not d["orientation_xyzw"].any()
@@ -232,9 +295,9 @@ def _stream(frames, interval, bodies_key=0):
     return [enc.encode(b[bodies_key], s) for s, b in frames]
 
 
-def test_resync_after_loss_within_one_keyframe_interval(kinectron):
+def test_resync_after_loss_within_one_keyframe_interval(synthetic):
     n = 10
-    payloads = _stream(kinectron[:80], n)
+    payloads = _stream(synthetic[:80], n)
     dec = skelcodec.Decoder()
     out = []
     for i, p in enumerate(payloads):
@@ -249,12 +312,12 @@ def test_resync_after_loss_within_one_keyframe_interval(kinectron):
     for i, d in out:
         if d is not None:
             assert d["seq"] == i
-            pe, re = skelcodec.max_errors(kinectron[i][1][0], d)
+            pe, re = max_errors(synthetic[i][1][0], d)
             assert pe <= POS_BOUND_MM and re <= ROT_BOUND_DEG
 
 
-def test_late_joiner_waits_for_a_keyframe(kinectron):
-    payloads = _stream(kinectron[:40], 15)
+def test_late_joiner_waits_for_a_keyframe(synthetic):
+    payloads = _stream(synthetic[:40], 15)
     dec = skelcodec.Decoder()
     res = [dec.decode(p) for p in payloads[4:]]
     first = next(i for i, d in enumerate(res) if d is not None) + 4
@@ -263,8 +326,8 @@ def test_late_joiner_waits_for_a_keyframe(kinectron):
     assert all(d is not None for d in res[first - 4:])
 
 
-def test_duplicates_and_reordered_frames_do_not_break_the_stream(kinectron):
-    payloads = _stream(kinectron[:12], 30)
+def test_duplicates_and_reordered_frames_do_not_break_the_stream(synthetic):
+    payloads = _stream(synthetic[:12], 30)
     dec = skelcodec.Decoder()
     assert dec.decode(payloads[0]) is not None
     assert dec.decode(payloads[1]) is not None
@@ -272,11 +335,11 @@ def test_duplicates_and_reordered_frames_do_not_break_the_stream(kinectron):
     assert dec.decode(payloads[2]) is not None
 
 
-def test_several_bodies_and_gone_frames(kinectron):
+def test_several_bodies_and_gone_frames(synthetic):
     enc, dec = skelcodec.Encoder(5), skelcodec.Decoder()
-    a = kinectron[0][1][0]
+    a = synthetic[0][1][0]
     seen = {}
-    for t, (stamp, bodies) in enumerate(kinectron[:30]):
+    for t, (stamp, bodies) in enumerate(synthetic[:30]):
         b0 = dict(bodies[0], body_number=0)
         b5 = dict(bodies[0], body_number=5, tracking_id=77,
                   position_m=(bodies[0]["position_m"] + np.float32([0.8, 0, 0.3])).astype(np.float32))
@@ -287,14 +350,14 @@ def test_several_bodies_and_gone_frames(kinectron):
     assert len(seen[0]) == 30 and len(seen[5]) == 21
     assert seen[5][-1]["gone"] and not any(d["gone"] for d in seen[5][:-1])
     assert seen[5][0]["tracking_id"] == 77
-    np.testing.assert_allclose(seen[5][3]["position_m"], kinectron[3][1][0]["position_m"] + np.float32([0.8, 0, 0.3]), atol=0.002)
+    np.testing.assert_allclose(seen[5][3]["position_m"], synthetic[3][1][0]["position_m"] + np.float32([0.8, 0, 0.3]), atol=0.002)
     assert a is not None
     with pytest.raises(ValueError):
         enc.encode(dict(a, body_number=6), 0)
 
 
-def test_corrupt_and_truncated_payloads_raise_counted_reasons(kinectron):
-    payloads = _stream(kinectron[:60], 10)
+def test_corrupt_and_truncated_payloads_raise_counted_reasons(synthetic):
+    payloads = _stream(synthetic[:60], 10)
     rng = np.random.default_rng(1)
     reasons = {}
     for i in range(600):
@@ -325,15 +388,15 @@ def test_corrupt_and_truncated_payloads_raise_counted_reasons(kinectron):
     assert set(reasons) <= {"truncated", "bad_magic", "bad_crc", "bad_body_id", "bad_bitstream"}
 
 
-def test_peek_reads_the_header(kinectron):
-    p = _stream(kinectron[:3], 30)
+def test_peek_reads_the_header(synthetic):
+    p = _stream(synthetic[:3], 30)
     h = skelcodec.peek(p[0])
     assert h == {"body_id": 0, "seq": 0, "keyframe": True, "gone": False, "has_orientation": True}
     assert skelcodec.peek(p[2])["seq"] == 2 and not skelcodec.peek(p[2])["keyframe"]
 
 
-def test_format_1_frames_are_refused_and_format_2_is_marked(kinectron):
-    p = _stream(kinectron[:2], 30)
+def test_format_1_frames_are_refused_and_format_2_is_marked(synthetic):
+    p = _stream(synthetic[:2], 30)
     assert all(x[0] >> 4 == 0xC for x in p)  # format 2
     old = bytearray([0xB1, 0x03, 0x00, 0x00]) + bytes(20)  # a format-1 keyframe header
     crc = zlib.crc32(old) & 0xFFFF
@@ -342,11 +405,11 @@ def test_format_1_frames_are_refused_and_format_2_is_marked(kinectron):
     assert e.value.reason == "bad_magic"
 
 
-def test_sequence_wraps_at_13_bits_and_counts_on(kinectron):
+def test_sequence_wraps_at_13_bits_and_counts_on(synthetic):
     enc, dec = skelcodec.Encoder(7), skelcodec.Decoder()
     enc._seq[0] = skelcodec.SEQ_MOD - 5  # as if 8187 frames had gone before
     seqs, wire = [], []
-    for stamp, bodies in kinectron[:12]:
+    for stamp, bodies in synthetic[:12]:
         p = enc.encode(bodies[0], stamp)
         wire.append(skelcodec.peek(p)["seq"])
         d = dec.decode(p)

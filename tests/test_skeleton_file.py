@@ -1,4 +1,4 @@
-"""skeleton-file source: the real kinectron JSON and LabanotationSuite CSV samples, a generated
+"""bodycast.skeleton_file's readers and the sensor's skeleton-file source: the real kinectron JSON and LabanotationSuite CSV samples, a generated
 NTU RGB+D .skeleton file, and strict errors for malformed input."""
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ import pytest
 
 from bodycast import codec
 from bodycast.camera import kinect2
+from bodycast.errors import SourceError
 from bodycast.skeleton import INDEX, JOINTS, LEAVES, MIRROR, N_JOINTS
-from services.sensor.errors import SourceError
-from services.sensor.skeleton_file import SkeletonFileSource, detect_format, guess_format
+from bodycast.skeleton_file import detect_format, guess_format
+from services.sensor.skeleton_source import SkeletonFileSource
 
 from helpers_data import GESTURES, KINECTRON, shared_data
 

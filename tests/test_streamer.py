@@ -12,9 +12,9 @@ import zmq
 
 import helpers_bus as h
 import helpers_streamer as hs
-from bodycast import registry, scancodec, service, skelcodec
+from bodycast import registry, scancodec, service, skelcodec, skelmetrics
 from bodycast.bus import Bus, receiver_hook
-from services.sensor.skeleton_file import load_recording
+from bodycast.skeleton_file import load_recording
 from bodycast.demo_person import scan_like
 from services.streamer.stream import SkeletonStream, net_scan_fields
 
@@ -109,7 +109,7 @@ def test_skeleton_frames_stream_through_the_process(streamer, upstream, frames):
         stamps = [g[0] for g in got]
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # two paths, one copy each
         for stamp, d, n in got:
-            pe, re = skelcodec.max_errors(sent[d["stamp_ns"]], d)
+            pe, re = skelmetrics.max_errors(sent[d["stamp_ns"]], d)
             assert pe <= 2.0 and re <= 1.0
         assert np.mean([g[2] for g in got]) <= 100
         assert rx.stats["net.skeleton"].duplicates > 0  # the second path really delivers

@@ -11,7 +11,7 @@ import helpers_bus as h
 import helpers_streamer as hs
 from bodycast import curve, registry, skelcodec
 from bodycast.bus import Bus
-from services.sensor.skeleton_file import load_recording
+from bodycast.skeleton_file import load_recording
 
 OFFSET = h.port_offset()
 

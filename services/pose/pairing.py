@@ -1,13 +1,19 @@
-"""Colour and depth of one capture instant, paired by header ``seq`` (newest wins).
+"""Colour and depth of one capture instant, paired by header ``seq``
+(:class:`bodycast.pairing.SeqPairer`: its docstring gives the rule and the drop reasons).
 
-The sensor publishes both with the same ``seq`` and ``stamp_ns`` on two sockets; each keeps
-its order. :meth:`ColorDepth.put` returns the newest complete pair once both halves are in;
-older incomplete instants are dropped (counted in ``dropped``) as soon as a newer one
-completes or more than ``max_pending`` wait.
+The sensor publishes both with the same ``seq`` and ``stamp_ns`` on two sockets; each keeps its
+order. :meth:`ColorDepth.put` returns the newest pair it completed once both halves are in; an
+older instant still waiting for its other half is dropped (``incomplete``) as soon as a newer one
+completes or more than ``max_pending`` wait, and a seq going back (the sensor restarted, a replay
+looped) clears the buffer (``restart``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from bodycast.pairing import SeqPairer
+
+TOPICS = ("sensor.color", "sensor.depth")
 
 
 @dataclass
@@ -21,26 +27,18 @@ class Pair:
 
 class ColorDepth:
     def __init__(self, max_pending: int = 4):
-        self.max_pending = int(max_pending)
-        self.pending: dict[int, dict] = {}
-        self.dropped = 0
+        self.by_seq = SeqPairer(TOPICS, max_pending)
+
+    @property
+    def dropped(self) -> int:
+        """Messages and instants dropped (all reasons: ``by_seq.drops``)."""
+        return self.by_seq.dropped
 
     def put(self, topic: str, header: dict, fields: dict) -> Pair | None:
-        seq = int(header["seq"])
-        if self.pending and seq < min(self.pending) - 1000:  # the source restarted (or a replay looped)
-            self.dropped += len(self.pending)
-            self.pending.clear()
-        slot = self.pending.setdefault(seq, {"stamp": int(header["stamp_ns"])})
-        slot[topic] = fields
-        if topic == "sensor.depth":
-            slot["frame_id"] = header.get("frame_id", "")
-        if "sensor.color" in slot and "sensor.depth" in slot:
-            older = [s for s in self.pending if s <= seq]
-            self.dropped += len(older) - 1
-            for s in older:
-                del self.pending[s]
-            return Pair(seq, slot["stamp"], slot["sensor.color"], slot["sensor.depth"], slot.get("frame_id", ""))
-        while len(self.pending) > self.max_pending:
-            del self.pending[min(self.pending)]
-            self.dropped += 1
-        return None
+        """One sensor.color or sensor.depth message (header and fields); the pair it completed, or None."""
+        done = self.by_seq.add(topic, int(header["seq"]), int(header["stamp_ns"]), (fields, header.get("frame_id", "")))
+        if not done:
+            return None
+        inst = done[-1]
+        (color, _), (depth, frame_id) = inst.parts["sensor.color"], inst.parts["sensor.depth"]
+        return Pair(inst.seq, inst.stamp_ns, color, depth, frame_id or "")

@@ -1,20 +1,19 @@
-"""Pair the sensor topics of one capture instant by header ``seq`` (small buffer).
+"""The segmenter's four sensor topics of one capture instant, paired by header ``seq``
+(:class:`bodycast.pairing.SeqPairer`: its docstring gives the rule and the drop reasons), as a
+:class:`FrameSet`.
 
 The sensor publishes depth, body index, colour and bodies of one instant with the same ``seq``
-and ``stamp_ns`` on four sockets. Each socket keeps its order, the four do not keep each other's,
-so an instant is complete when all four have arrived. An instant still missing a topic is
-dropped (reason ``incomplete``, counted) as soon as that topic has delivered a later ``seq``
-(it can never come: per-topic order) or when more than ``max_pending`` instants wait.
-A ``seq`` lower than one already seen on that topic means the source restarted (or a replay
-looped): the buffer is cleared (reason ``restart``).
+and ``stamp_ns`` on four sockets; an instant is complete when all four have arrived.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import cv2
 import numpy as np
+
+from bodycast.pairing import Instant, SeqPairer
 
 TOPICS = ("sensor.depth", "sensor.body_index", "sensor.color", "sensor.bodies")
 
@@ -60,70 +59,29 @@ def _put(fs: FrameSet, topic: str, f: dict) -> None:
             fs.color_bgr = f["bgr8"]
 
 
-@dataclass
-class _Pending:
-    fs: FrameSet
-    have: set = field(default_factory=set)
+def frame_set(inst: Instant) -> FrameSet:
+    """A completed instant's parts ({topic: (fields, frame_id)}) -> FrameSet."""
+    fs = FrameSet(seq=inst.seq, stamp_ns=inst.stamp_ns)
+    for topic, (fields, frame_id) in inst.parts.items():
+        _put(fs, topic, fields)
+        if topic == "sensor.depth" and frame_id:
+            fs.frame_id = frame_id
+    return fs
 
 
 class Pairer:
+    """The sensor topics paired by seq (``by_seq``: :class:`bodycast.pairing.SeqPairer`, its
+    counters and waiting instants), giving FrameSets."""
+
     def __init__(self, max_pending: int = 6, on_drop: Callable[[str, str], None] | None = None,
                  topics: tuple = TOPICS):
-        self.max_pending = max_pending
-        self.on_drop = on_drop or (lambda reason, detail: None)
-        self.topics = topics
-        self.pending: dict[int, _Pending] = {}
-        self.last_seq: dict[str, int] = {}
-        self.completed = 0
-        self.dropped = 0
+        self.by_seq = SeqPairer(topics, max_pending, on_drop)
 
     def add_message(self, msg) -> list[FrameSet]:
         """Add a decoded bus message (bodycast.codec.Message)."""
-        out = self.add(msg.topic, int(msg.header["seq"]), int(msg.header["stamp_ns"]), msg.fields,
-                       msg.header.get("frame_id"))
-        return out
+        return self.add(msg.topic, int(msg.header["seq"]), int(msg.header["stamp_ns"]), msg.fields,
+                        msg.header.get("frame_id"))
 
     def add(self, topic: str, seq: int, stamp_ns: int, fields: dict, frame_id: str | None = None) -> list[FrameSet]:
-        """Add one decoded message; returns the instants completed by it, in seq order."""
-        if topic not in self.topics:
-            return []
-        last = self.last_seq.get(topic)
-        if last is not None and seq <= last:
-            if seq == last:
-                self._drop_one("duplicate", f"{topic} seq {seq} twice")
-                return []
-            self._restart(f"{topic} seq {seq} after {last}")
-        self.last_seq[topic] = seq
-        p = self.pending.get(seq)
-        if p is None:
-            p = self.pending[seq] = _Pending(FrameSet(seq=seq, stamp_ns=stamp_ns))
-        _put(p.fs, topic, fields)
-        if topic == "sensor.depth" and frame_id:
-            p.fs.frame_id = frame_id
-        p.have.add(topic)
-        out = []
-        if len(p.have) == len(self.topics):
-            del self.pending[seq]
-            self.completed += 1
-            out.append(p.fs)
-        self._expire()
-        return out
-
-    def _drop_one(self, reason: str, detail: str) -> None:
-        self.dropped += 1
-        self.on_drop(reason, detail)
-
-    def _restart(self, detail: str) -> None:
-        for s in sorted(self.pending):
-            self._drop_one("restart", detail)
-        self.pending.clear()
-        self.last_seq.clear()
-
-    def _expire(self) -> None:
-        for s in sorted(self.pending):
-            p = self.pending[s]
-            missing = [t for t in self.topics if t not in p.have]
-            hopeless = all(self.last_seq.get(t, -1) > s for t in missing)
-            if hopeless or len(self.pending) > self.max_pending:
-                del self.pending[s]
-                self._drop_one("incomplete", f"seq {s} missing {','.join(missing)}")
+        """Add one decoded message's fields; returns the instants completed by it, in seq order."""
+        return [frame_set(i) for i in self.by_seq.add(topic, seq, stamp_ns, (fields, frame_id))]

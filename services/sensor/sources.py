@@ -42,7 +42,7 @@ def make_source(cfg, start_ns: int = 0):
         if not cfg.input:
             raise ValueError(f"--source {cfg.source} needs --input FILE")
         if cfg.source == "skeleton-file":
-            from .skeleton_file import SkeletonFileSource
+            from .skeleton_source import SkeletonFileSource
             return SkeletonFileSource(cfg.input)
         from .k4a import K4aSource
         return K4aSource(cfg.input)

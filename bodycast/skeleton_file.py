@@ -1,7 +1,9 @@
-"""The ``skeleton-file`` source: real Kinect v2 body recordings replayed into ``sensor.bodies``.
+"""Readers of recorded Kinect v2 skeleton files: what the sensor's ``skeleton-file`` source
+replays into ``sensor.bodies`` (``services/sensor/skeleton_source.py``) and what the benchmarks and
+tests load (:func:`load_recording`).
 
 Formats (detected by extension, else by content: :func:`guess_format`; all strict: any malformed
-value raises :class:`~services.sensor.errors.SourceError` naming file, line and field):
+value raises :class:`~bodycast.errors.SourceError` naming file, line and field):
 
 ``kinectron-json`` (``.json``, the kinectron project's recorder)
     A JSON list of body records ``{bodyIndex, tracked, trackingId, joints: [25 x {cameraX, cameraY,
@@ -30,9 +32,8 @@ Every body is a ``body.json`` field map: ``tracking_id`` int (uint64 range), ``b
 ``orientation_xyzw`` (25, 4) float32, ``tracking_state`` (25,) uint8, ``has_orientation`` bool;
 joints in :data:`bodycast.skeleton.JOINTS` order (all three formats store that order natively).
 
-Calibration: these files carry no camera model, but their coordinates are Kinect v2 camera space,
-so the source publishes the nominal Kinect v2 calibration (:func:`bodycast.camera.kinect2`,
-source ``"skeleton-file"``) so that viewers can draw the joints over a virtual Kinect image.
+Calibration: these files carry no camera model, but their coordinates are Kinect v2 camera space
+(the sensor's source publishes the nominal Kinect v2 calibration for them).
 """
 from __future__ import annotations
 
@@ -42,15 +43,10 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
-
 import numpy as np
 
-from bodycast.camera import Calibration, kinect2
-from bodycast.skeleton import JOINTS, MAX_BODIES, N_JOINTS, TRACKED
-
 from .errors import SourceError
-from .frame import SensorFrame
+from .skeleton import JOINTS, MAX_BODIES, N_JOINTS, TRACKED
 
 _F32_MAX = float(np.finfo(np.float32).max)
 UINT64_MAX = 2**64 - 1
@@ -61,7 +57,8 @@ _INT_RE = re.compile(r"[+-]?\d+\Z")
 
 
 @dataclass
-class _Frame:
+class RecordedFrame:
+    """One frame of a skeleton file: its stamp (ns) and bodies (read-only body.json field maps)."""
     stamp_ns: int
     bodies: list[dict]
     numbers: set = field(default_factory=set)  # body numbers seen (kinectron grouping check)
@@ -143,7 +140,7 @@ def _json_number(path, rec: dict, key: str, line: int, where: str) -> float:
     return _float32_finite(path, float(v), line, f"{where}.{key}")
 
 
-def _parse_kinectron(path: Path, text: str) -> list[_Frame]:
+def _parse_kinectron(path: Path, text: str) -> list[RecordedFrame]:
     dec = json.JSONDecoder()
     n = len(text)
 
@@ -192,7 +189,7 @@ def _parse_kinectron(path: Path, text: str) -> list[_Frame]:
     if not records:
         raise SourceError(path, "no body records")
 
-    frames: list[_Frame] = []
+    frames: list[RecordedFrame] = []
     last_ms = None
     for r, (line, rec) in enumerate(records):
         where = f"[{r}]"
@@ -231,7 +228,7 @@ def _parse_kinectron(path: Path, text: str) -> list[_Frame]:
         if frames and last_ms == ms:
             frame = frames[-1]
         else:
-            frame = _Frame(int(round(ms * 1_000_000)), [])
+            frame = RecordedFrame(int(round(ms * 1_000_000)), [])
             frames.append(frame)
         if bi in frame.numbers:
             raise SourceError(path, f"body {bi} appears twice at {ms:g} ms", line, f"{where}.bodyIndex")
@@ -278,14 +275,14 @@ def _state(path, s: str, line: int, field: str) -> int:
     return int(s)
 
 
-def _parse_csv(path: Path, text: str) -> list[_Frame]:
+def _parse_csv(path: Path, text: str) -> list[RecordedFrame]:
     lines = text.split("\n")
     while lines and not lines[-1].strip():
         lines.pop()
     if not lines:
         raise SourceError(path, "empty file")
     n_vals = 1 + 4 * N_JOINTS
-    frames: list[_Frame] = []
+    frames: list[RecordedFrame] = []
     last = None
     for ln, raw in enumerate(lines, 1):
         row = raw.rstrip("\r").split(",")
@@ -311,7 +308,7 @@ def _parse_csv(path: Path, text: str) -> list[_Frame]:
             for a in range(3):
                 pos[j, a] = _csv_float(path, row[c + a], ln, _csv_field_name(c + a))
             state[j] = _state(path, row[c + 3], ln, _csv_field_name(c + 3))
-        frames.append(_Frame(ticks * 100, [_body(1, 0, pos, np.zeros((N_JOINTS, 4)), state, False)]))
+        frames.append(RecordedFrame(ticks * 100, [_body(1, 0, pos, np.zeros((N_JOINTS, 4)), state, False)]))
     return frames
 
 
@@ -367,10 +364,10 @@ def _ntu_count(rd: _Lines, what: str, lo: int, hi: int | None) -> int:
     return _ntu_int(rd.path, toks[0], line, what, lo, hi)
 
 
-def _parse_ntu(path: Path, text: str) -> list[_Frame]:
+def _parse_ntu(path: Path, text: str) -> list[RecordedFrame]:
     rd = _Lines(path, text)
     n_frames = _ntu_count(rd, "frame count", 0, None)
-    frames: list[_Frame] = []
+    frames: list[RecordedFrame] = []
     slots: dict[int, int] = {}  # tracking id -> body number
     for f in range(n_frames):
         line, toks = rd.next(f"body count (frame {f})")
@@ -424,7 +421,7 @@ def _parse_ntu(path: Path, text: str) -> list[_Frame]:
                 slots[tid] = min(set(range(MAX_BODIES)) - used)
                 used.add(slots[tid])
             out.append(_body(tid, slots[tid], pos, quat, state, True))
-        frames.append(_Frame(int(round(f * 1e9 / NTU_FPS)), out))
+        frames.append(RecordedFrame(int(round(f * 1e9 / NTU_FPS)), out))
     extra = rd.rest()
     if extra is not None:
         raise SourceError(path, f"extra data after the {n_frames} frames the header announces", extra, "frame count")
@@ -434,7 +431,7 @@ def _parse_ntu(path: Path, text: str) -> list[_Frame]:
 _PARSERS = {"kinectron-json": _parse_kinectron, "labanotation-csv": _parse_csv, "ntu-skeleton": _parse_ntu}
 
 
-def read_skeleton_file(path: str | os.PathLike, fmt: str | None = None) -> tuple[str, list[_Frame]]:
+def read_skeleton_file(path: str | os.PathLike, fmt: str | None = None) -> tuple[str, list[RecordedFrame]]:
     """Parse a skeleton file -> (format name, frames with ``stamp_ns`` and body field maps)."""
     p = Path(path)
     if fmt is not None and fmt not in _PARSERS:
@@ -447,39 +444,8 @@ def read_skeleton_file(path: str | os.PathLike, fmt: str | None = None) -> tuple
     return fmt, frames
 
 
-class SkeletonFileSource:
-    """Source ``skeleton-file``: a recorded Kinect v2 skeleton file, parsed eagerly (errors show at
-    construction), replayed as frames with only ``bodies`` set.
-
-    ``stamp_ns`` follows the recorded timestamps: kinectron ``record_timestamp`` ms x 1e6, CSV ticks x
-    100, NTU ``seq`` x 1e9/30 — so the first frame carries the file's first timestamp and the main
-    paces replay by the deltas. ``seq`` runs 0..frame_count-1.
-
-    Attributes: ``format`` (one of :data:`FORMATS`), ``frame_count``, ``has_orientation`` (False for
-    the positions-only CSV), ``duration_s`` (first to last stamp), ``calibration`` (nominal Kinect v2).
-    """
-
-    name = "skeleton-file"
-
-    def __init__(self, path: str | os.PathLike, fmt: str | None = None):
-        self.path = Path(path)
-        self.format, self._frames = read_skeleton_file(self.path, fmt)
-        self.frame_count = len(self._frames)
-        self.n_frames = self.frame_count  # the name the sensor main's progress bar looks for
-        self.has_orientation = self.format != "labanotation-csv"
-        self.duration_s = (self._frames[-1].stamp_ns - self._frames[0].stamp_ns) / 1e9
-        self.calibration: Calibration | None = kinect2("skeleton-file")
-
-    def __len__(self) -> int:
-        return self.frame_count
-
-    def frames(self) -> Iterator[SensorFrame]:
-        """SensorFrames in file order: ``bodies`` = list of body field maps (arrays read-only)."""
-        for seq, fr in enumerate(self._frames):
-            yield SensorFrame(seq=seq, stamp_ns=fr.stamp_ns, bodies=[dict(b) for b in fr.bodies])
-
-
 def load_recording(path: str | os.PathLike) -> list[tuple[int, list[dict]]]:
     """[(stamp_ns, bodies)] of a skeleton file in file order: every frame's recorded stamp (ns) and
-    its body field maps (see module docstring). Raises :class:`SourceError` on a bad file."""
-    return [(int(f.stamp_ns), list(f.bodies or [])) for f in SkeletonFileSource(path).frames()]
+    its body field maps (see module docstring; each a fresh dict of read-only arrays). Raises
+    :class:`SourceError` on a bad file."""
+    return [(int(f.stamp_ns), [dict(b) for b in f.bodies]) for f in read_skeleton_file(path)[1]]
