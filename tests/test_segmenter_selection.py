@@ -8,7 +8,7 @@ import pytest
 from bodycast.skeleton import INDEX
 from services.segmenter.mirror import labels_facing
 from services.segmenter.pipeline import Params, Segmenter
-from services.segmenter.selector import Candidate, Selector, scan_pose
+from services.segmenter.selector import Candidate, Selector, check_scanning_pose
 from segmenter_data import frameset, session_frames, source
 from segmenter_scenes import kinect_style_back, tpose_body
 
@@ -77,31 +77,31 @@ def test_per_frame_facing_in_the_still_phases(session):
         assert all(g in (want, "unknown") for g in got)
 
 
-def test_scan_pose_rejects_arms_down_out_of_view_and_occluded():
+def test_check_scanning_pose_rejects_arms_down_out_of_view_and_occluded():
     b = tpose_body(z=2.2)
     cal = source("quick", True, False).calibration
     j = b["position_m"].astype(np.float64)
     st = b["tracking_state"]
-    assert scan_pose(j, st, intr=cal.depth).ok
+    assert check_scanning_pose(j, st, intr=cal.depth).ok
     down = j.copy()
     for s in ("Left", "Right"):
         sh = down[INDEX[f"Shoulder{s}"]]
         for k, name in enumerate((f"Elbow{s}", f"Wrist{s}", f"Hand{s}", f"HandTip{s}", f"Thumb{s}")):
             down[INDEX[name]] = sh + [0, -0.28 * (k + 1) if k < 2 else -0.6, 0]
-    assert not scan_pose(down, st, intr=cal.depth).arms
+    assert not check_scanning_pose(down, st, intr=cal.depth).arms
     far_left = j + [1.6, 0, 0]  # partly out of the image
-    assert not scan_pose(far_left, st, intr=cal.depth).in_view
+    assert not check_scanning_pose(far_left, st, intr=cal.depth).in_view
     depth = np.full((424, 512), 3000, np.uint16)
     mask = np.zeros((424, 512), bool)
     uv = cal.depth.project(j)
     for u, v in uv:
         mask[int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3] = True
     depth[mask] = 2200
-    assert scan_pose(j, st, intr=cal.depth, depth_mm=depth, mask=mask).ok
+    assert check_scanning_pose(j, st, intr=cal.depth, depth_mm=depth, mask=mask).ok
     hu, hv = np.round(uv[INDEX["WristLeft"]]).astype(int)
     depth[hv - 3:hv + 4, hu - 3:hu + 4] = 1500  # something in front of the wrist, not the body
     mask[hv - 3:hv + 4, hu - 3:hu + 4] = False
-    assert not scan_pose(j, st, intr=cal.depth, depth_mm=depth, mask=mask).unoccluded
+    assert not check_scanning_pose(j, st, intr=cal.depth, depth_mm=depth, mask=mask).unoccluded
 
 
 def test_selector_needs_half_a_second_of_stillness_and_picks_the_best_frame():

@@ -26,7 +26,7 @@ from bodycast.errors import ReasonError
 from . import depth_mesh, facing, mask as masks, quality, texture
 from .mirror import mirror_body
 from .pairing import FrameSet
-from .selector import Candidate, Selector, SelectorParams, Stance, pair_stances, scan_pose
+from .selector import Candidate, Selector, SelectorParams, Stance, check_scanning_pose, pair_stances
 
 
 class Reject(ReasonError):
@@ -166,7 +166,7 @@ class ViewBuilder:
         at = np.stack([tex.uv[vis, 0] * cw, tex.uv[vis, 1] * ch], -1) if vis.any() else None
         sharp = quality.sharpness(tex.crop_bgr, at)
         mot = quality.motion(joints, prev_joints, state)
-        pose = scan_pose(joints, state, intr=cal.depth, depth_mm=depth, mask=m.mask, bbox=m.bbox)
+        pose = check_scanning_pose(joints, state, intr=cal.depth, depth_mm=depth, mask=m.mask, bbox=m.bbox)
         cues = facing.facing_cues(color, joints, mesh.vertices_m, cal, self._face_for(fs.seq, joints), p.facing)
         t4 = time.perf_counter()
         tm["quality"] = (t4 - t3) * 1e3

@@ -1,11 +1,12 @@
 """Automatic scan-frame selection: scanning pose, stillness, stances, the best frame of each.
 
-* :func:`scan_pose` — arms raised sideways (both upper-arm-to-wrist directions 50-130 degrees from
-  the body's down axis, pointing outwards, arms nearly straight), the whole body in view (every
-  joint tracked or inferred and projected inside the depth image, the mask clear of the image
-  border) and nothing occluding (no joint whose depth pixel shows something nearer than the
-  joint by more than ``occluder_m`` outside the body mask; at most ``max_inferred`` inferred
-  joints).
+* :func:`check_scanning_pose` — the scanning pose: arms raised sideways (both upper-arm-to-wrist
+  directions 50-130 degrees from the body's down axis, pointing outwards, arms nearly straight),
+  the whole body in view (every joint tracked or inferred and projected inside the depth image,
+  the mask clear of the image border) and nothing occluding (no joint whose depth pixel shows
+  something nearer than the joint by more than ``occluder_m`` outside the body mask; at most
+  ``max_inferred`` inferred joints). Its verdict travels as the ``scan_pose`` flag of ``scan.view``
+  (a schema field: the name stays).
 * :class:`Selector` — a *stance* starts when the pose has been held still for ``still_s``
   (every steady joint, hand tips and thumbs excluded, within ``still_tol_m`` of its mean over
   that window, on the sensor clock) and lasts while the pose holds and no steady joint strays
@@ -47,11 +48,11 @@ class PoseCheck:
     why: str = ""
 
 
-def scan_pose(joints_m: np.ndarray, state: np.ndarray, *, intr: Intrinsics | None = None,
-              depth_mm: np.ndarray | None = None, mask: np.ndarray | None = None,
-              bbox: tuple[int, int, int, int] | None = None, min_abduction_deg: float = 50.0,
-              max_abduction_deg: float = 130.0, min_straight: float = 0.8, occluder_m: float = 0.25,
-              max_inferred: int = 4) -> PoseCheck:
+def check_scanning_pose(joints_m: np.ndarray, state: np.ndarray, *, intr: Intrinsics | None = None,
+                        depth_mm: np.ndarray | None = None, mask: np.ndarray | None = None,
+                        bbox: tuple[int, int, int, int] | None = None, min_abduction_deg: float = 50.0,
+                        max_abduction_deg: float = 130.0, min_straight: float = 0.8, occluder_m: float = 0.25,
+                        max_inferred: int = 4) -> PoseCheck:
     """Scanning-pose test of one skeleton: ``joints_m`` (25, 3) metres camera space, ``state``
     (25,) uint8 tracking states; the image checks run when ``intr``/``depth_mm``/``mask``/``bbox``
     (the depth grid's intrinsics, (H, W) uint16 mm, (H, W) bool body mask, its (r0, r1, c0, c1))
