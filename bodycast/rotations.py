@@ -219,7 +219,8 @@ def y_axis1(q: tuple) -> tuple[float, float, float]:
     return 2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)
 
 
-def shortest_arc1(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float, float]:
+def shortest_arc1(ax: float, ay: float, az: float,
+                  bx: float, by: float, bz: float) -> tuple[float, float, float, float]:
     """xyzw tuple of the smallest rotation taking unit direction a onto unit direction b
     (:func:`shortest_arc`; opposite directions: a half turn about X x a, or Y x a when a is near
     X: the codec's choice, part of its wire format)."""

@@ -122,9 +122,9 @@ from math import atan2, cos, isfinite, pi, radians, sin, sqrt
 import numpy as np
 
 from . import freshness
-from .bitio import (CLASS_OF, MAG_CAP, N_CLASSES, THETA_BITS, TOTAL, BitstreamError, RangeReader, RangeWriter, Table, class_theta,
-                    ctx_class, ctx_update, geometric_weights, read_uvarint, signed_table, theta_for_mean, unzigzag,
-                    write_uvarint, zigzag)
+from .bitio import (CLASS_OF, MAG_CAP, N_CLASSES, THETA_BITS, TOTAL, BitstreamError, RangeReader, RangeWriter, Table,
+                    class_theta, ctx_class, ctx_update, geometric_weights, read_uvarint, signed_table, theta_for_mean,
+                    unzigzag, write_uvarint, zigzag)
 from .errors import ReasonError
 from .rotations import qexp_deg1, qlog_deg1, qmul1, shortest_arc1, y_axis1
 from .skeleton import MAX_BODIES, N_JOINTS, PARENTS, TOPO_ORDER

@@ -1,5 +1,6 @@
-"""bodycast.skeleton_file's readers and the sensor's skeleton-file source: the real kinectron JSON and LabanotationSuite CSV samples, a generated
-NTU RGB+D .skeleton file, and strict errors for malformed input."""
+"""bodycast.skeleton_file's readers and the sensor's skeleton-file source: the real kinectron
+JSON and LabanotationSuite CSV samples, a generated NTU RGB+D .skeleton file, and strict errors
+for malformed input."""
 from __future__ import annotations
 
 import json
