@@ -96,8 +96,8 @@ A delta frame is decodable only right after frame ``seq - 1`` of the same body: 
 joins late or loses a frame gets ``None`` until the next keyframe (at most ``keyframe_interval``
 frames). A frame up to 2048 seqs behind the last decoded one and stamped no later (a late copy
 from the second TCP path; :mod:`bodycast.freshness`, the one duplicate rule) is ignored without
-disturbing the state. The decoded ``seq`` counts on across the 13-bit
-wrap as a 16-bit number (as format 1's was), so receivers' gap counters work unchanged. Source
+disturbing the state. The decoded ``seq`` counts on across the 13-bit wrap as a 16-bit number
+(as format 1's was), so receivers' gap counters work unchanged. Source
 timestamps travel at microsecond resolution (``stamp_ns`` decodes as a multiple of 1000). Corrupt
 input raises :class:`CorruptFrame` with a short ``reason`` for drop counters; :func:`peek` checks
 a frame's framing and CRC without decoding it (for what only counts frames: ``bodycast bench
