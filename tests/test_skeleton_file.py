@@ -14,7 +14,7 @@ from bodycast import codec
 from bodycast.camera import kinect2
 from bodycast.errors import SourceError
 from bodycast.skeleton import INDEX, JOINTS, LEAVES, MIRROR, N_JOINTS
-from bodycast.skeleton_file import detect_format, guess_format
+from bodycast.skeleton_file import detect_format, guess_format, load_recording, read_skeleton_file
 from services.sensor.skeleton_source import SkeletonFileSource
 
 from helpers_data import GESTURES, KINECTRON, shared_data
@@ -226,6 +226,21 @@ def test_ntu_round_trip_multi_body_and_w_first(ntu_case):
     line = path.read_bytes().decode().splitlines()[3 + INDEX["ElbowLeft"] + 1].split()
     assert float(line[7]) == pytest.approx(q[3], rel=1e-6) and float(line[8]) == pytest.approx(q[0], rel=1e-6)
     _check_anatomy(np.stack([b["position_m"] for f in frames for b in f.bodies if b["tracking_id"] == A]))
+
+
+def test_load_recording_gives_what_the_source_replays(ntu_case):
+    """The floor's readers (what benchmarks and tests load) and the sensor's source agree."""
+    path, fb, _ = ntu_case
+    fmt, frames = read_skeleton_file(path)
+    rec = load_recording(path)
+    src = list(SkeletonFileSource(path).frames())
+    assert fmt == "ntu-skeleton" and len(rec) == len(frames) == len(src) == len(fb)
+    assert [s for s, _ in rec] == [f.stamp_ns for f in frames] == [f.stamp_ns for f in src]
+    for (_, bodies), f in zip(rec, src):
+        assert [b["tracking_id"] for b in bodies] == [b["tracking_id"] for b in f.bodies]
+        for b, c in zip(bodies, f.bodies):
+            np.testing.assert_array_equal(b["position_m"], c["position_m"])
+            assert not b["position_m"].flags.writeable and b is not c
 
 
 # ----------------------------------------------------------------------------------- malformed input

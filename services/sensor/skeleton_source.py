@@ -12,11 +12,9 @@ from pathlib import Path
 from typing import Iterator
 
 from bodycast.camera import Calibration, kinect2
-from bodycast.skeleton_file import FORMATS, read_skeleton_file
+from bodycast.skeleton_file import read_skeleton_file
 
 from .frame import SensorFrame
-
-__all__ = ["FORMATS", "SkeletonFileSource"]
 
 
 class SkeletonFileSource:
@@ -27,8 +25,9 @@ class SkeletonFileSource:
     100, NTU ``seq`` x 1e9/30 — so the first frame carries the file's first timestamp and the main
     paces replay by the deltas. ``seq`` runs 0..frame_count-1.
 
-    Attributes: ``format`` (one of :data:`FORMATS`), ``frame_count``, ``has_orientation`` (False for
-    the positions-only CSV), ``duration_s`` (first to last stamp), ``calibration`` (nominal Kinect v2).
+    Attributes: ``format`` (one of :data:`bodycast.skeleton_file.FORMATS`), ``frame_count``,
+    ``has_orientation`` (False for the positions-only CSV), ``duration_s`` (first to last stamp),
+    ``calibration`` (nominal Kinect v2).
     """
 
     name = "skeleton-file"
