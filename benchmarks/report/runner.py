@@ -92,7 +92,7 @@ def section_scan(steps: Steps, out: dict, run: Run) -> None:
 
 
 def section_baselines(steps: Steps, out: dict, run: Run) -> None:
-    from services.sensor.skeleton_file import load_recording
+    from bodycast.skeleton_file import load_recording
 
     from ..lib.options import kinectron_recording
 
