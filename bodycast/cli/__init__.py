@@ -29,6 +29,7 @@ COMMANDS = {
     "streamer": ("services.streamer.main", "send the body model once and a compact skeleton stream to receivers"),
     "relay": ("services.relay.main", "fan the streamer's topics out to many receivers (XPUB/XSUB proxy, chains across hosts)"),
     "viewer": ("services.viewer.main", "animate the received body in a 3D room, on a desktop or headless to video"),
+    "vmc": ("services.vmc.main", "VMC protocol (OSC/UDP) out to VRM avatar apps (--send HOST:PORT) or in from a VMC performer (--receive PORT)"),
     "capture": ("services.segmenter.capture", "select the current frame as the front or back scan view (front|back|reset)"),
     "export": ("services.rigger.export", "write the current body model as glTF 2.0 (.glb) or a bind-pose .ply"),
     "record": ("bodycast.record", "record topics from a running system into an MCAP file"),

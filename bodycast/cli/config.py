@@ -5,7 +5,7 @@ import importlib
 
 from bodycast.config import markdown_table
 
-SERVICES = ("sensor", "segmenter", "rigger", "streamer", "relay", "viewer", "pose")
+SERVICES = ("sensor", "segmenter", "rigger", "streamer", "relay", "viewer", "pose", "vmc")
 
 
 def add_arguments(p):
