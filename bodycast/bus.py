@@ -274,8 +274,9 @@ class Bus:
         self._poller = zmq.Poller()
         self._handlers: dict = {}
 
-    def add_handler(self, sock: zmq.Socket, fn: Callable[[], None]) -> None:
-        """Call ``fn()`` from :meth:`poll` whenever ``sock`` is readable (health, control sockets)."""
+    def add_handler(self, sock, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` from :meth:`poll` whenever ``sock`` is readable (health, control sockets;
+        a plain socket too, e.g. UDP: anything with ``fileno()`` and ``close()``)."""
         self._handlers[sock] = fn
         self._poller.register(sock, zmq.POLLIN)
 
@@ -309,7 +310,7 @@ class Bus:
             if s.lost_at:  # after reading what is left: never disconnect under unread messages
                 s.reconnect_if_dead(time.monotonic())
         for sock, fn in self._handlers.items():
-            if sock in ready:
+            if sock in ready or (not isinstance(sock, zmq.Socket) and sock.fileno() in ready):  # zmq gives fds back
                 fn()
         return out
 

@@ -115,14 +115,17 @@ class Sender:
         good = [b for b in bodies if body_ok(b)]
         if len(good) < len(bodies):
             self._drop(m.topic, "bad_joints", f"{len(bodies) - len(good)} of {len(bodies)} bodies")
-        body = self.choose(good, now)
+        body = self.choose(good, now, complete=m.topic == "sensor.bodies")
         if body is None and good and self.following is not None:
             return None  # another body's frame: the followed one comes in its own
         return self.datagram(body)
 
-    def choose(self, bodies: list[dict], now: float) -> dict | None:
-        """The body to send among one frame's, or None (the followed body is elsewhere or none)."""
-        if self.following is not None and now - self.last_seen > LOST_S:
+    def choose(self, bodies: list[dict], now: float, complete: bool = False) -> dict | None:
+        """The body to send among one frame's, or None (the followed body is elsewhere or none).
+        ``complete``: ``bodies`` is every body tracked at that instant (sensor.bodies), so the
+        followed one is gone when missing; net.skeleton carries one body per message."""
+        ids = [b.get("tracking_id") for b in bodies]
+        if self.following is not None and (now - self.last_seen > LOST_S or (complete and self.following not in ids)):
             self.following = None
         for b in bodies:
             if b.get("tracking_id") == self.following:
