@@ -5,7 +5,8 @@
 #   receiver host:           COMPOSE_PROFILES=receiver BODYCAST_HOST_STREAMER=<sender address> docker compose -p bodycast-receiver up
 #   both as two hosts on one machine, checked end to end: bash tests/e2e/run.sh
 # Profiles: sender, receiver, web (the WebXR page), tap (Prometheus), taps (Foxglove, Rerun),
-# replay (an MCAP recording instead of the sensor), record (topics into the data volume), pose.
+# replay (an MCAP recording instead of the sensor), record (topics into the data volume), pose,
+# vmc (the received stream out to a VMC app), vmc-receive (a VMC performer in the camera's place).
 # Works with docker-compose 1.29 and the Compose v2 plugin (tried: 1.29.2, 2.26.1): only keys
 # both accept. Every service: config from BODYCAST_* env (the names the services read:
 # `bodycast config NAME`), `bodycast health NAME` as healthcheck, a non-root user (10001), a
@@ -76,7 +77,7 @@ services:
     <<: *service
     image: bodycast-core:latest
     build: {context: ., target: core}
-    profiles: ["sender", "replay"]
+    profiles: ["sender", "replay", "vmc-receive"]
     environment:
       <<: *env
       BODYCAST_STREAMER_CURVE_SECRET: ${BODYCAST_STREAMER_CURVE_SECRET:-}   # a .key_secret file in /data, or the Z85 secret
@@ -224,6 +225,46 @@ services:
       BODYCAST_POSE_WIDTH_PX: ${BODYCAST_POSE_WIDTH_PX:-480}
     command: ["pose"]
     healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_POSE=127.0.0.1", "bodycast", "health", "pose"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+  # VMC out (services/vmc/README.md), on a receiver host: the received stream (net.skeleton, net.scan)
+  # as VMC over UDP to a VSeeFace / Unity EVMC4U / Warudo on the docker host (its port 39539):
+  # COMPOSE_PROFILES=receiver,vmc BODYCAST_HOST_STREAMER=<sender address>; elsewhere
+  # BODYCAST_VMC_SEND=<host>:<port>.
+  vmc-send:
+    <<: *service
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["vmc"]
+    environment:
+      <<: *env
+      BODYCAST_VMC_SEND: ${BODYCAST_VMC_SEND:-host.docker.internal:39539}
+      BODYCAST_VMC_ORIGIN_M: ${BODYCAST_VMC_ORIGIN_M:-0,-1.0,2.5}
+      BODYCAST_VMC_BONE_POSITIONS: ${BODYCAST_VMC_BONE_POSITIONS:-rest}
+      BODYCAST_VMC_CURVE_SECRET: ${BODYCAST_VMC_CURVE_SECRET:-}   # its own key pair when the streamer uses CURVE
+      BODYCAST_VMC_CURVE_SERVER: ${BODYCAST_VMC_CURVE_SERVER:-}   # the streamer's public key
+    command: ["vmc"]
+    extra_hosts: ["host.docker.internal:host-gateway"]
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VMC=127.0.0.1", "bodycast", "health", "vmc"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
+
+  # VMC in: a VMC performer (a phone or VR tracking app) publishes sensor.bodies in the camera's
+  # place (it answers at the sensor's name, as replay does), and the streamer sends them on:
+  # COMPOSE_PROFILES=vmc-receive; the performer sends to UDP port 39539 of this host
+  # (BODYCAST_VMC_PUBLISH=0.0.0.0 for a phone on the LAN).
+  vmc-receive:
+    <<: *service
+    image: bodycast-core:latest
+    build: {context: ., target: core}
+    profiles: ["vmc-receive"]
+    networks: {default: {aliases: [sensor]}}
+    environment:
+      <<: *env
+      BODYCAST_VMC_RECEIVE: "39539"
+      BODYCAST_VMC_RECEIVE_BIND: 0.0.0.0   # inside the container; what leaves the host is the ports line
+      BODYCAST_VMC_ORIGIN_M: ${BODYCAST_VMC_ORIGIN_M:-0,-1.0,2.5}
+      BODYCAST_VMC_SKELETON: ${BODYCAST_VMC_SKELETON:-model}
+    command: ["vmc"]
+    ports: ["${BODYCAST_VMC_PUBLISH:-127.0.0.1}:${BODYCAST_VMC_PORT:-39539}:39539/udp"]
+    healthcheck: {test: ["CMD", "env", "BODYCAST_HOST_VMC=127.0.0.1", "bodycast", "health", "vmc"], interval: 5s, timeout: 5s, retries: 3, start_period: 30s}
 
 volumes:
   data: {}
