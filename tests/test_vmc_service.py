@@ -245,3 +245,11 @@ def test_bad_settings_get_one_line_and_exit_2():
                  ["vmc", "--receive", "39539", "--origin-m", "1,2"]):
         r = h.run(args, OFFSET + 450)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+    sensor = Bus("test-sensor", net=registry.Network(port_offset=OFFSET + 450))
+    try:  # a sensor with bodies already publishes them: the VMC input says so
+        sensor.publisher("sensor.bodies")
+        r = h.run(["vmc", "--receive", str(_free_udp_port())], OFFSET + 450)
+        assert r.returncode == 2 and "sensor.bodies is already published" in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    finally:
+        sensor.close()

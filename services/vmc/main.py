@@ -117,7 +117,7 @@ def _receive(rt, recv: Receiver, cfg) -> int:
     event(rt.log, logging.INFO, "receiving VMC", bind=cfg.receive_bind, port=cfg.receive)
     seq, next_empty = 0, 0.0
     while rt.running:
-        for m in bus.poll(min(10.0, 1000 * recv.period_s)):
+        for m in bus.poll(1000 * recv.period_s):  # wakes at once for a datagram, else once a period
             recv.on_model(m)
         now = time.monotonic()
         if recv.due(now):
