@@ -253,3 +253,41 @@ def test_bad_settings_get_one_line_and_exit_2():
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     finally:
         sensor.close()
+
+
+def test_the_rest_skeleton_takes_the_body_models_bone_lengths():
+    """net.scan (decoded as every receiver does) on the send side and scan.body on the receive
+    side give the rest skeleton the model's bone lengths; a damaged net.scan is counted."""
+    from bodycast import scancodec
+    from bodycast.demo_person import scan_like
+    from services.vmc.receive import Receiver
+
+    model = scan_like(scan_id=4, texture_px=256)
+    name, payload = scancodec.encode(model)
+    off = OFFSET + 600
+    pub_bus = Bus("test-streamer", net=registry.Network(port_offset=off))
+    sub_bus = Bus("test-vmc", net=registry.Network(port_offset=off))
+    drops = []
+    sender = Sender(lambda *a: drops.append(a), vmc.parse_origin(ORIGIN))
+    receiver = Receiver(lambda *a: drops.append(a), vmc.parse_origin(ORIGIN))
+    try:
+        scan, body = pub_bus.publisher("net.scan"), pub_bus.publisher("scan.body")
+        sub_bus.subscribe("net.scan")
+        sub_bus.subscribe("scan.body")
+        h.wait_subscribers(pub_bus, scan, timeout_s=10)
+        h.wait_subscribers(pub_bus, body, timeout_s=10)
+        scan.publish({"scan_id": 5, "codec": name, "payload": payload[:100], "raw_bytes": 10}, seq=5)
+        assert sender.on_message(sub_bus.recv("net.scan", 5), 0.0) is None
+        assert drops and drops[0][0] == "net.scan" and sender.rest_from == "default"
+        scan.publish({"scan_id": 4, "codec": name, "payload": payload, "raw_bytes": 10}, seq=4)
+        assert sender.on_message(sub_bus.recv("net.scan", 5), 0.0) is None
+        body.publish(model.to_msg(), seq=4)
+        receiver.on_model(sub_bus.recv("scan.body", 10))
+        assert sender.rest_from == receiver.rest_from == "scan 4" and len(drops) == 1
+        want = vmc.rest_from_joints(model.joints_m)
+        for rest in (sender.rest, receiver.rest):
+            np.testing.assert_allclose(rest.joints_m, want.joints_m, atol=1e-3)  # the scan's 1 mm joints
+        assert abs(want.hip_height_m - vmc.DEFAULT_REST.hip_height_m) > 0.005  # not the default body
+    finally:
+        pub_bus.close()
+        sub_bus.close()
