@@ -150,12 +150,14 @@ class Rest:
     """The T-pose rest skeleton (see the module docstring).
 
     joints_m: (25, 3) float64 camera space, metres, SpineBase at the origin, facing the camera.
-    frames: (25, 3, 3) float64 its Kinect bone frames (:func:`bodycast.bone_frames.bone_matrices`).
+    frames: (25, 3, 3) float64 its Kinect bone frames (:func:`bodycast.bone_frames.bone_matrices`);
+    frames_xyzw: (25, 4) the same as quaternions.
     head_m: VMC bone -> (3,) float64 camera-space position of its joint in the T-pose.
     hip_height_m: SpineBase above the lower foot joint (the floor under the rest pose), metres.
     """
     joints_m: np.ndarray
     frames: np.ndarray
+    frames_xyzw: np.ndarray
     head_m: dict
     hip_height_m: float
 
@@ -177,7 +179,8 @@ def rest_from_lengths(lengths_m: np.ndarray) -> Rest:
     for b, f in CHEST_AT.items():
         head[b] = J[_I["SpineMid"]] + f * (J[_I["SpineShoulder"]] - J[_I["SpineMid"]])
     floor = min(J[_I["FootLeft"], 1], J[_I["FootRight"], 1])
-    return Rest(J, bone_matrices(J), head, float(-floor))
+    R = bone_matrices(J)
+    return Rest(J, R, mat_to_quat(R), head, float(-floor))
 
 
 def rest_from_joints(joints_m: np.ndarray) -> Rest:
@@ -226,9 +229,14 @@ def world_rotations(position_m: np.ndarray, rest: Rest, orientation_xyzw: np.nda
                     has_orientation: bool = False) -> dict:
     """(25, 3) joints (metres, camera space) [+ Kinect orientations] -> VMC bone -> (3, 3) world
     rotation since the T-pose, camera space (``R_pose R_rest^T``; clavicles: the least rotation of
-    the rest clavicle, carried by the upper chest, onto the measured one)."""
+    the rest clavicle, carried by the upper chest, onto the measured one). ValueError for a
+    skeleton whose joints coincide so that a bone has no frame."""
     P = np.asarray(position_m, np.float64)
-    R = bone_matrices(P, orientation_xyzw, has_orientation)
+    # a bone shorter than 1 mm keeps its rest rotation relative to its parent (bone_frames' rule)
+    R = bone_matrices(P, orientation_xyzw, has_orientation, rest=rest.frames_xyzw)
+    used = sorted(set(FRAME.values()))
+    if not np.all(np.abs(np.linalg.det(R[used]) - 1.0) < 1e-3):  # coincident joints: no frame to take
+        raise ValueError("degenerate skeleton: coincident joints leave a bone without a frame")
     W = {b: R[FRAME[b]] @ rest.frames[FRAME[b]].T for b in BONES if b in FRAME}
     ss = _I["SpineShoulder"]
     for s in ("Left", "Right"):
@@ -291,11 +299,11 @@ def vmc_to_kinect(pose: VmcPose, rest: Rest = DEFAULT_REST, origin_m=(0.0, -1.0,
     when sent (it carries the hip height).
     """
     rr = quat_to_mat(np.asarray(pose.root_rotation, np.float64))
+    sent = [pose.bones.get(b, (None, None)) for b in BONES]
+    local = quat_to_mat(np.array([[0, 0, 0, 1.0] if q is None else q for _, q in sent], np.float64))  # one batch
     Wu, Hu = {}, {}
-    for b in BONES:
+    for b, (lp, _), L in zip(BONES, sent, local):
         p = PARENT[b]
-        lp, lq = pose.bones.get(b, (None, None))
-        L = quat_to_mat(np.asarray(lq, np.float64)) if lq is not None else np.eye(3)
         if lp is None or (not use_positions and p is not None):
             lp = rest.local_position_u(b)
         lp = np.asarray(lp, np.float64)

@@ -125,6 +125,17 @@ def test_a_synthetic_pose_comes_back_the_same_both_ways(positions):
         assert max(rotation_error_deg(mat_to_quat(W0[b]), mat_to_quat(W[b])) for b in W0) < 0.01
 
 
+def test_coincident_joints_are_refused_and_a_collapsed_bone_keeps_its_rest():
+    with pytest.raises(ValueError, match="degenerate skeleton"):
+        vmc.kinect_to_vmc(np.zeros((N_JOINTS, 3)))
+    P = _standing()
+    P[INDEX["FootLeft"]] = P[INDEX["AnkleLeft"]]  # Kinect puts a lost foot on the ankle
+    pose = vmc.kinect_to_vmc(P, REST, ORIGIN)
+    assert rotation_error_deg(pose.bones["LeftFoot"][1], [0, 0, 0, 1]) < 1e-6
+    Q, _ = vmc.vmc_to_kinect(pose, REST, ORIGIN)
+    np.testing.assert_allclose(Q[INDEX["FootLeft"]], _standing()[INDEX["FootLeft"]], atol=1e-9)
+
+
 def test_the_model_gives_the_rest_skeleton_its_bone_lengths_left_and_right_averaged():
     P = _random_pose(np.random.default_rng(3))
     P[INDEX["ElbowLeft"]] += 0.04 * (P[INDEX["ElbowLeft"]] - P[INDEX["ShoulderLeft"]])  # an uneven arm

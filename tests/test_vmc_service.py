@@ -234,6 +234,17 @@ def test_local_input_follows_one_body_and_says_when_none_is_tracked():
         want = vmc.kinect_to_vmc(P[1], origin_m=vmc.parse_origin(ORIGIN))
         assert rotation_error_deg(r3.bones["LeftUpperArm"][1], want.bones["LeftUpperArm"][1]) < 0.01
         assert drops == []
+        flat = _body(np.zeros((25, 3), np.float32), 9)  # every joint on one point: no bone frames
+        far = _body(P[0] + np.float32(5000), 9)  # 5 km away: a broken source
+        res = []
+        for k, bodies in enumerate([[flat], [far]]):
+            pub.publish({"bodies": bodies}, seq=10 + k)
+            res.append(sender.on_message(sub_bus.recv("sensor.bodies", 5), time.monotonic()))
+        assert res[0] is None  # nothing to send for that frame
+        r4 = vmc_osc.Reader(lambda *a: pytest.fail(str(a)))
+        r4.feed(res[1])  # the far body refused: no body tracked, OK with tracking 0
+        assert not r4.bones and r4.frame_ended
+        assert [d[:2] for d in drops] == [("vmc.out", "bad_joints"), ("sensor.bodies", "bad_joints")]
     finally:
         pub_bus.close()
         sub_bus.close()

@@ -43,9 +43,9 @@ def udp_socket(host: str, port: int) -> tuple[socket.socket, tuple]:
 
 
 def body_ok(body: dict) -> bool:
-    """A body's joints are usable: (25, 3) and finite."""
+    """A body's joints are usable: (25, 3), finite, within 1 km of the camera."""
     p = np.asarray(body.get("position_m", ()))
-    return p.shape == (N_JOINTS, 3) and bool(np.isfinite(p).all())
+    return p.shape == (N_JOINTS, 3) and bool(np.isfinite(p).all()) and float(np.abs(p).max()) < 1000.0
 
 
 def model_joints(m, drop) -> tuple[np.ndarray, int] | None:
@@ -146,14 +146,19 @@ class Sender:
             return True
         return False
 
-    def datagram(self, body: dict | None) -> bytes:
-        """One frame's bundle: the body's bones, or OK/T only (tracking 0) without a body."""
+    def datagram(self, body: dict | None) -> bytes | None:
+        """One frame's bundle: the body's bones, or OK/T only (tracking 0) without a body; None
+        for a body without bone frames (counted)."""
         t = time.monotonic() - self.t0
         if body is None:
             self.idle += 1
             return vmc_osc.status_bundle(t)
-        pose = vmc.kinect_to_vmc(body["position_m"], self.rest, self.origin_m, body.get("orientation_xyzw"),
-                                 bool(body.get("has_orientation")), self.positions)
+        try:
+            pose = vmc.kinect_to_vmc(body["position_m"], self.rest, self.origin_m, body.get("orientation_xyzw"),
+                                     bool(body.get("has_orientation")), self.positions)
+        except ValueError as e:  # coincident joints: nothing to send for this frame
+            self._drop("vmc.out", "bad_joints", str(e))
+            return None
         self.frames += 1
         return vmc_osc.bundle(pose, t, tracking=True)
 
