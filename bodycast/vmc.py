@@ -65,8 +65,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bone_frames import bone_matrices
-from .rotations import mat_to_quat, quat_to_mat
-from .skeleton import INDEX, MIRROR, N_JOINTS, PARENTS
+from .rotations import mat_to_quat, quat_to_mat, shortest_arc
+from .skeleton import INDEX, MIRROR, N_JOINTS, PARENTS, TOPO_ORDER
 
 _I = INDEX
 #: Mirror of Kinect camera space into Unity's axes (and back: M is its own inverse).
@@ -126,12 +126,9 @@ for _n, _d in {"SpineMid": (0, 1, 0), "SpineShoulder": (0, 1, 0), "Neck": (0, 1,
     _v = np.array(_d, float) / np.linalg.norm(_d)
     _DIR[_I[_n]] = _v
     _DIR[MIRROR[_I[_n]]] = _v * [-1, 1, 1]
-_TOPO = [0]
-while len(_TOPO) < N_JOINTS:
-    _TOPO += [j for j in range(N_JOINTS) if j not in _TOPO and PARENTS[j] in _TOPO]
 
 
-def _parse_origin(origin_m) -> np.ndarray:
+def _origin(origin_m) -> np.ndarray:
     return np.asarray(origin_m, np.float64).reshape(3)
 
 
@@ -173,7 +170,7 @@ def rest_from_lengths(lengths_m: np.ndarray) -> Rest:
     """(25,) segment lengths parent(j) -> j, metres (index 0 unused) -> the T-pose :class:`Rest`."""
     L = np.asarray(lengths_m, np.float64)
     J = np.zeros((N_JOINTS, 3))
-    for j in _TOPO[1:]:
+    for j in TOPO_ORDER[1:]:
         J[j] = J[PARENTS[j]] + L[j] * _DIR[j]
     head = {b: J[AT_JOINT[b]].copy() for b in BONES if b in AT_JOINT}
     for b, f in CHEST_AT.items():
@@ -212,19 +209,6 @@ class VmcPose:
     bones: dict = dataclasses.field(default_factory=dict)
 
 
-def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3, 3) least rotation taking direction a to direction b (one vector each)."""
-    a = a / max(np.linalg.norm(a), 1e-12)
-    b = b / max(np.linalg.norm(b), 1e-12)
-    v, c = np.cross(a, b), float(np.dot(a, b))
-    if c < -1 + 1e-9:  # opposite: half a turn about any perpendicular
-        axis = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
-        axis /= np.linalg.norm(axis)
-        return 2 * np.outer(axis, axis) - np.eye(3)
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + K + K @ K / (1 + c)
-
-
 def world_rotations(position_m: np.ndarray, rest: Rest, orientation_xyzw: np.ndarray | None = None,
                     has_orientation: bool = False) -> dict:
     """(25, 3) joints (metres, camera space) [+ Kinect orientations] -> VMC bone -> (3, 3) world
@@ -242,7 +226,7 @@ def world_rotations(position_m: np.ndarray, rest: Rest, orientation_xyzw: np.nda
     for s in ("Left", "Right"):
         sh = _I["Shoulder" + s]
         up = W["UpperChest"]
-        W[s + "Shoulder"] = _swing(up @ (rest.joints_m[sh] - rest.joints_m[ss]), P[sh] - P[ss]) @ up
+        W[s + "Shoulder"] = quat_to_mat(shortest_arc(up @ (rest.joints_m[sh] - rest.joints_m[ss]), P[sh] - P[ss])) @ up
     return W
 
 
@@ -271,7 +255,7 @@ def kinect_to_vmc(position_m: np.ndarray, rest: Rest = DEFAULT_REST, origin_m=(0
     W = world_rotations(P, rest, orientation_xyzw, has_orientation)
     Wu = {b: rot_to_unity(w) for b, w in W.items()}
     head = _heads(P, W, rest)
-    hips_u = to_unity(head["Hips"] - _parse_origin(origin_m))
+    hips_u = to_unity(head["Hips"] - _origin(origin_m))
     root = np.array([hips_u[0], 0.0, hips_u[2]])
     quats = {b: q for b, q in zip(BONES, mat_to_quat(np.stack(
         [Wu[b] if PARENT[b] is None else Wu[PARENT[b]].T @ Wu[b] for b in BONES])))}
@@ -314,7 +298,7 @@ def vmc_to_kinect(pose: VmcPose, rest: Rest = DEFAULT_REST, origin_m=(0.0, -1.0,
             Wu[b] = Wu[p] @ L
             Hu[b] = Hu[p] + Wu[p] @ lp
     W = {b: rot_to_unity(w) for b, w in Wu.items()}
-    origin = _parse_origin(origin_m)
+    origin = _origin(origin_m)
     P = np.zeros((N_JOINTS, 3))
     for b in BONES:
         if b in AT_JOINT and not b.endswith("Shoulder"):
