@@ -51,6 +51,9 @@ segments (``"measured"``: every VRM joint exactly where the camera saw it). The 
 (``/VMC/Ext/Root/Pos``) is the floor point under the hips (Unity y = 0), identity rotation; the
 Hips' local position carries the hip height.
 
+:func:`kinect_orientations` gives a pose made from VMC the Kinect SDK's joint orientations, so
+the performer's rolls reach bodycast.bone_frames where it trusts Kinect's.
+
 :func:`kinect_to_vmc` and :func:`vmc_to_kinect` are inverse on every pose in the image of the
 conversion (tests/test_vmc.py: joints within float32 precision, rotations within 0.01 deg); on a
 real recording a rest skeleton cannot follow Kinect's frame-to-frame bone length noise (1-4 cm),
@@ -64,9 +67,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bone_frames import bone_matrices
-from .rotations import mat_to_quat, quat_to_mat, shortest_arc
-from .skeleton import INDEX, MIRROR, N_JOINTS, PARENTS, TOPO_ORDER
+from .bone_frames import CHILD, KINECT_TWIST_OFFSET_DEG, bone_matrices
+from .rotations import axis_angle_to_mat, mat_to_quat, quat_to_mat, shortest_arc
+from .skeleton import INDEX, LEAVES, MIRROR, N_JOINTS, PARENTS, TOPO_ORDER
 
 _I = INDEX
 #: Mirror of Kinect camera space into Unity's axes (and back: M is its own inverse).
@@ -107,6 +110,14 @@ for _s in ("Left", "Right"):
     ENDS[_I["Hand" + _s]] = (_s + "Hand", _I["Wrist" + _s])
     ENDS[_I["HandTip" + _s]] = (_s + "Hand", _I["Hand" + _s])
     ENDS[_I["Thumb" + _s]] = (_s + "Hand", _I["Wrist" + _s])
+
+#: Kinect bone (starting at joint j) -> the VMC bone whose rotation turns it (Kinect orientations
+#: out of a VMC pose, :func:`kinect_orientations`); the upper back turns with the upper chest.
+KINECT_BONE = {0: "Hips", 1: "UpperChest", 20: "Neck", 2: "Head"}
+for _s in ("Left", "Right"):
+    KINECT_BONE.update({_I["Shoulder" + _s]: _s + "UpperArm", _I["Elbow" + _s]: _s + "LowerArm",
+                        _I["Wrist" + _s]: _s + "Hand", _I["Hand" + _s]: _s + "Hand", _I["Hip" + _s]: _s + "UpperLeg",
+                        _I["Knee" + _s]: _s + "LowerLeg", _I["Ankle" + _s]: _s + "Foot"})
 
 #: (25,) default bone lengths, metres: length of the segment parent(j) -> j, the symmetric medians
 #: of the real Kinect v2 recording (shared/data/kinect2-skeleton/recorded_skeleton.json).
@@ -307,6 +318,36 @@ def vmc_to_kinect(pose: VmcPose, rest: Rest = DEFAULT_REST, origin_m=(0.0, -1.0,
         b, k = ENDS[j]
         P[j] = P[k] + W[b] @ (rest.joints_m[j] - rest.joints_m[k])
     return P, W
+
+
+def kinect_orientations(position_m: np.ndarray, world: dict, rest: Rest = DEFAULT_REST) -> np.ndarray:
+    """Kinect-convention joint orientations of a pose made by :func:`vmc_to_kinect`.
+
+    position_m: (25, 3) its joints, camera space; world: its VMC bone -> (3, 3) world rotations
+    since the T-pose, camera space. Returns (25, 4) float32 xyzw: at each bone's end joint c the
+    bone's frame (the rest frame turned by its VMC bone, +Y carried onto the bone by the least
+    rotation) with the Kinect SDK's fixed roll offset added
+    (:data:`bodycast.bone_frames.KINECT_TWIST_OFFSET_DEG`), so that bodycast.bone_frames reads back
+    the performer's roll wherever it trusts Kinect's; zero rows at the leaves (Head, HandTips,
+    Thumbs, Feet: Kinect gives them none), at the shoulders and hips (bone_frames reads none there)
+    and for a bone of length zero.
+    """
+    P = np.asarray(position_m, np.float64)
+    out = np.zeros((N_JOINTS, 4), np.float32)
+    ends, frames = [], []
+    for j, b in KINECT_BONE.items():
+        if CHILD[j] in LEAVES:  # Kinect gives its leaves no orientation
+            continue
+        d = P[CHILD[j]] - P[j]
+        if np.linalg.norm(d) < 1e-6:
+            continue
+        F = world[b] @ rest.frames[j]
+        F = quat_to_mat(shortest_arc(F[:, 1], d)) @ F
+        frames.append(axis_angle_to_mat(F[:, 1], np.radians(KINECT_TWIST_OFFSET_DEG[j])) @ F)
+        ends.append(CHILD[j])
+    if frames:
+        out[ends] = mat_to_quat(np.stack(frames))
+    return out
 
 
 def parse_origin(text: str) -> tuple[float, float, float]:

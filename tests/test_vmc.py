@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bodycast import vmc, vmc_osc
-from bodycast.bone_frames import bone_rotations
+from bodycast import skelcodec, vmc, vmc_osc
+from bodycast.bone_frames import bone_matrices, bone_rotations
 from bodycast.rotations import axis_angle_to_mat, mat_to_quat, rotation_error_deg
 from bodycast.skeleton import INDEX, JOINTS, N_JOINTS, PARENTS
 
@@ -183,3 +183,31 @@ def test_the_real_recording_round_trips_kinect_vmc_kinect(recording):
     rest_err = np.array(rest_err)
     assert rest_err[:, INDEX["SpineBase"]].max() < 1e-5
     assert np.median(rest_err[:, VRM_JOINTS]) < 0.05
+
+
+def test_the_performers_rolls_reach_bodycasts_bone_frames_through_kinect_orientations():
+    """A chest turned 20 deg on the hips and a straight left arm rolled 30 deg about itself:
+    positions alone give half the chest's turn and none of the roll; with the orientations
+    kinect_orientations publishes (through the skeleton codec, as they travel) bodycast.bone_frames
+    takes the chest's whole and half the upper arm's (its weight for Kinect roll there)."""
+    down = axis_angle_to_mat(np.array([0, 0, 1.0]), np.radians(90))
+    roll = axis_angle_to_mat(np.array([0, -1.0, 0]), np.radians(30))  # about the lowered arm (Unity -Y)
+    pose = vmc.VmcPose(np.zeros(3), np.array([0, 0, 0, 1.0]),
+                       {"LeftUpperArm": (None, mat_to_quat(roll @ down)), "Spine": (None, _q([0, 1, 0], 20))})
+    P, W = vmc.vmc_to_kinect(pose, REST, ORIGIN)
+    O = vmc.kinect_orientations(P, W, REST)
+    assert np.all(O[[INDEX["Head"], INDEX["FootLeft"], INDEX["ThumbLeft"]]] == 0)  # leaves stay zero
+    enc, dec = skelcodec.Encoder(), skelcodec.Decoder()
+    got = dec.decode(enc.encode({"body_number": 0, "tracking_id": 1, "position_m": P.astype(np.float32),
+                                 "orientation_xyzw": O, "has_orientation": True}, 1000))
+    assert got["swing_from_bone"][[INDEX["SpineShoulder"], INDEX["ElbowLeft"]]].all()  # the codec's compact mode
+
+    def off(R, j, b):  # degrees between bodycast's bone frame j and the performer's
+        return float(rotation_error_deg(mat_to_quat(R[j]), mat_to_quat(W[b] @ REST.frames[j])))
+
+    R0 = bone_matrices(got["position_m"])
+    R1 = bone_matrices(got["position_m"], got["orientation_xyzw"], True)
+    up, arm = INDEX["SpineMid"], INDEX["ShoulderLeft"]
+    assert off(R0, up, "UpperChest") == pytest.approx(10, abs=1.5) and off(R1, up, "UpperChest") < 1.5
+    assert off(R0, arm, "LeftUpperArm") == pytest.approx(30, abs=1.5)
+    assert off(R1, arm, "LeftUpperArm") == pytest.approx(15, abs=1.5)

@@ -194,7 +194,13 @@ def test_a_performer_that_sends_bones_without_time_is_published_at_the_rate(ends
                     if np.abs(body["position_m"] - want).max() < 1e-4:
                         found = body
         assert found is not None, "no body with the performer's pose"
-        assert found["has_orientation"] is False and found["tracking_state"].min() == 2
+        assert found["has_orientation"] is True and found["tracking_state"].min() == 2
+        # Kinect convention: the upper arm's frame at the elbow, +Y along the arm (down); leaves zero
+        from bodycast.rotations import quat_to_mat
+        from bodycast.skeleton import INDEX
+        y = quat_to_mat(found["orientation_xyzw"][INDEX["ElbowLeft"]])[:, 1]
+        np.testing.assert_allclose(y, [0, -1, 0], atol=1e-5)
+        assert not found["orientation_xyzw"][INDEX["HandTipLeft"]].any()
         assert rx.poll() is None
     finally:
         perf.close()

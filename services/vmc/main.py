@@ -34,6 +34,7 @@ SETTINGS = [
         Setting("skeleton", "model", "bone lengths of the T-pose rest skeleton: model (the body model's, once one arrives; the default body until then), default, or performer (--receive: the performer's bone positions)", choices=("model", "default", "performer")),
         Setting("bone_positions", "rest", "--send: local bone positions sent: rest (the rest skeleton's, what avatar apps expect) or measured (the joints as seen)", choices=("rest", "measured")),
         Setting("rate_hz", 30.0, "--receive: a performer that never sends /VMC/Ext/T gets a frame published this often; empty bodies at this rate while none is sending", float),
+        Setting("orientations", True, "--receive: publish Kinect-convention joint orientations from the performer's rotations (its rolls reach the avatar where bodycast trusts Kinect's), else positions only", bool),
         Setting("lost_s", 1.0, "--receive: a performer silent this long is gone (empty bodies; the next one gets a new tracking id), seconds", float),
         *curve.client_settings("the vmc sender (input=net)"),
     ]),
@@ -66,7 +67,7 @@ def run(args) -> int:
     rt = None  # drops go to the runtime bus's counter, made next
     drops = (lambda topic, reason, detail="": rt.bus.drops.drop(topic, reason, detail))
     work = (Sender(drops, origin, cfg.bone_positions, cfg.skeleton) if target else
-            Receiver(drops, origin, cfg.skeleton, cfg.rate_hz, cfg.lost_s))
+            Receiver(drops, origin, cfg.skeleton, cfg.rate_hz, cfg.lost_s, cfg.orientations))
     rt = Runtime("vmc", cfg, ctx=ctx, hook=receiver_hook(hook) if net else None, status=work.status)
     try:
         return _send(rt, work, net, target) if target else _receive(rt, work, cfg)

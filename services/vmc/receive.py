@@ -37,10 +37,13 @@ def udp_listener(bind: str, port: int) -> socket.socket:
 
 
 class Receiver:
-    def __init__(self, drop, origin_m, skeleton: str = "model", rate_hz: float = 30.0, lost_s: float = 1.0):
+    def __init__(self, drop, origin_m, skeleton: str = "model", rate_hz: float = 30.0, lost_s: float = 1.0,
+                 orientations: bool = True):
         """drop(topic, reason, detail): counts a refusal (topic ``vmc.in`` for VMC input); origin_m: camera-space Unity origin;
         skeleton: model | default | performer; lost_s: silence after which the performer is a new
-        person (new tracking id)."""
+        person (new tracking id); orientations: publish Kinect-convention orientations from the
+        performer's rotations (bodycast.vmc.kinect_orientations), else positions only."""
+        self.orientations = orientations
         self._drop = drop
         self.reader = vmc_osc.Reader(lambda reason, detail: drop("vmc.in", reason, detail))
         self.origin_m = origin_m
@@ -93,14 +96,15 @@ class Receiver:
         result is not finite (a pose a broken performer made; counted by the caller)."""
         pose = self.reader.take()
         self.pending_since = None
-        P, _ = vmc.vmc_to_kinect(pose, self.rest, self.origin_m, use_positions=self.skeleton == "performer")
+        P, W = vmc.vmc_to_kinect(pose, self.rest, self.origin_m, use_positions=self.skeleton == "performer")
         if not np.isfinite(P).all() or np.abs(P).max() > 1e4:
             self._drop("vmc.in", "bad_pose", "joints not finite or beyond 10 km")
             return None
         self.published += 1
+        O = vmc.kinect_orientations(P, W, self.rest) if self.orientations else np.zeros((N_JOINTS, 4), np.float32)
         return {"tracking_id": self.tracking_id, "body_number": 0, "position_m": P.astype(np.float32),
-                "orientation_xyzw": np.zeros((N_JOINTS, 4), np.float32),
-                "tracking_state": np.full(N_JOINTS, TRACKED, np.uint8), "has_orientation": False}
+                "orientation_xyzw": O, "tracking_state": np.full(N_JOINTS, TRACKED, np.uint8),
+                "has_orientation": self.orientations}
 
     def idle_for(self, now: float) -> float:
         return now - self.last_rx
