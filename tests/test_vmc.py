@@ -152,7 +152,7 @@ def test_the_model_gives_the_rest_skeleton_its_bone_lengths_left_and_right_avera
 
 @pytest.fixture(scope="module")
 def recording():
-    from services.sensor.skeleton_file import load_recording
+    from bodycast.skeleton_file import load_recording
     frames = [b[0] for _, b in load_recording(shared_data(KINECTRON)) if b]
     return (np.array([b["position_m"] for b in frames], np.float64),
             np.array([b["orientation_xyzw"] for b in frames], np.float64))
