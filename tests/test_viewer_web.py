@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from benchmarks.web import Sender, arm_pose, browser_missing, get_json, launch, start_viewer, wait_http, wait_page
-from bodycast import demo_person, pose
+from bodycast import bone_frames, demo_person
 from bodycast.rotations import quat_to_mat
 from bodycast.skeleton import PARENTS
 from services.viewer.room import Navigator, Room
@@ -65,7 +65,7 @@ def test_a_pose_message_is_172_bytes_and_carries_the_bone_rotations(model):
     assert np.allclose(d["root_m"], P[0], atol=1e-6)
     # composed down the hierarchy, the local rotations give bodycast.bone_frames's bone frames (the
     # desktop viewer's skinning) to int16 precision
-    want = pose.bone_matrices(P, rest=model.bind_rotation_xyzw)
+    want = bone_frames.bone_matrices(P, rest=model.bind_rotation_xyzw)
     got = _world(d["local_xyzw"])
     ang = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", got, want) - 1) / 2, -1, 1)))
     assert ang.max() < 0.02
