@@ -7,7 +7,7 @@ viewer --web PORT --jitter-ms 0`` as its own process and opens ``--browsers`` pa
 from the page (``performance.timeOrigin + now()``: when a pose message arrived, when its
 rotations were set on the skinned mesh, when the first frame with them was rendered), sent back
 over the WebSocket and put on the viewer's clock with the ping offset
-(services/viewer/web/server.py); the viewer serves them as ``/latency.json``.
+(services/viewer/web/connection.py); the viewer serves them as ``/latency.json``.
 
 Output: ``p50_ms`` / ``p99_ms`` (frame at the viewer -> pose applied in the page: bone frames,
 the pose message, the socket, the page's decode and joint update), ``shown_p50_ms`` /
@@ -245,9 +245,11 @@ def _measure_socket(args, base: str) -> tuple[float, float, list, list]:
     the protocol (a PONG per ping, an APPLIED per pose, at once; no rendering): the viewer's share
     of the latency when the browser runs on another device (a headset), not on these CPUs."""
     import asyncio
-    import struct
 
     from websockets.asyncio.client import connect
+
+    from services.viewer.web import link_messages as lm
+    from services.viewer.web.pose_message import POSE
     stop = threading.Event()
 
     async def client():
@@ -259,11 +261,12 @@ def _measure_socket(args, base: str) -> tuple[float, float, list, list]:
                     continue
                 if not isinstance(m, bytes):
                     continue
-                now = time.time() * 1e3
-                if m[0] == 5:
-                    await ws.send(struct.pack("<BxxxId", 6, struct.unpack_from("<I", m, 4)[0], now))
-                elif m[0] == 1:
-                    await ws.send(struct.pack("<BxxxIdd", 2, struct.unpack_from("<I", m, 4)[0], now, now))
+                now = time.time() * 1e3  # (page ms: a wall clock, as performance.timeOrigin + now())
+                number = int.from_bytes(m[4:8], "little")  # the ping id or pose number (both at byte 4)
+                if m[0] == lm.PING:
+                    await ws.send(lm.UP[lm.PONG].pack(lm.PONG, number, now))
+                elif m[0] == POSE:
+                    await ws.send(lm.UP[lm.APPLIED].pack(lm.APPLIED, number, now, now))
 
     async def clients():
         await asyncio.gather(*(client() for _ in range(args.browsers)))

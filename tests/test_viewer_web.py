@@ -1,36 +1,27 @@
-"""The viewer's web page (``bodycast viewer --web PORT``): the pose message, the server's security
-and flow control with real sockets, then the page itself in a real headless browser (Debian's
+"""The viewer's web page (``bodycast viewer --web PORT``) in a real headless browser (Debian's
 chromium driven by playwright, software WebGL): it loads without console errors, receives the
 model, draws the person where the desktop viewer draws them (silhouette IoU against the desktop
 renderer's offscreen image of the same pose from the same camera) and the desktop viewer's room,
 follows pose updates, binds the desktop viewer's keys, serves two browsers, swaps a new scan in
 without a reload, survives a viewer restart, and enters VR through a ``navigator.xr`` stand-in.
+The server's parts have their own tests (tests/test_viewer_web_*.py, one per module).
 
 The stand-in (:data:`XR_STAND_IN`) is injected by this test; it is not a headset: it plays a
 WebXR device's side (a session, a local-floor space, two eyes' views of a head pose the test
 moves, two controllers with thumbsticks, a select event) so the page's XR path runs for real in
 three.js r111's WebXR manager. What a real headset does is in services/viewer/README.md.
 The browser tests skip, naming what is missing, without chromium or playwright."""
-import json
 import math
-import socket
-import ssl
-import struct
 import time
-import urllib.error
-import urllib.request
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from benchmarks.web import Sender, arm_pose, browser_missing, get_json, launch, start_viewer, wait_http, wait_page
-from bodycast import bone_frames, demo_person
-from bodycast.rotations import quat_to_mat
-from bodycast.skeleton import PARENTS
+from bodycast import demo_person
 from services.viewer.room import Navigator, Room
-from services.viewer.web import poses
-from services.viewer.web.server import THREE, WebServer
+from services.viewer.web.http_routes import THREE
 
 from helpers_bus import port_offset
 
@@ -44,236 +35,7 @@ def model():
     return demo_person.body_model()
 
 
-# ---------------------------------------------------------------------------- the pose message
-def _world(local_xyzw: np.ndarray) -> np.ndarray:
-    """(25, 3, 3) world rotations from node-local ones (parents first: PARENTS[j] < j or root)."""
-    from bodycast.skeleton import TOPO_ORDER
-    L = quat_to_mat(local_xyzw)
-    R = np.zeros_like(L)
-    for j in TOPO_ORDER:
-        R[j] = L[j] if PARENTS[j] < 0 else R[PARENTS[j]] @ L[j]
-    return R
 
-
-def test_a_pose_message_is_172_bytes_and_carries_the_bone_rotations(model):
-    P = arm_pose(model, 0.4, 1.1)
-    frame = {"position_m": P, "stamp_ns": 123456789}
-    data = poses.encode(frame, model.bind_rotation_xyzw, 7, model.scan_id)
-    assert len(data) == poses.POSE_BYTES == 172 <= 200
-    d = poses.decode(data)
-    assert (d["number"], d["stamp_ns"], d["scan_id"]) == (7, 123456789, model.scan_id)
-    assert np.allclose(d["root_m"], P[0], atol=1e-6)
-    # composed down the hierarchy, the local rotations give bodycast.bone_frames's bone frames (the
-    # desktop viewer's skinning) to int16 precision
-    want = bone_frames.bone_matrices(P, rest=model.bind_rotation_xyzw)
-    got = _world(d["local_xyzw"])
-    ang = np.degrees(np.arccos(np.clip((np.einsum("jab,jab->j", got, want) - 1) / 2, -1, 1)))
-    assert ang.max() < 0.02
-    with pytest.raises(ValueError):
-        poses.decode(data[:-1])
-
-
-def test_the_gltf_skin_posed_by_the_message_matches_the_desktop_skinning(model):
-    """What three.js does with a pose message (node rotations + root position, bone lengths kept,
-    LBS with the glTF's inverse bind matrices), in numpy, against the desktop viewer's LBS of the
-    same frame: the same surface (the arms swing rigidly, so the bone lengths agree)."""
-    from bodycast.gltf import read_glb, write_glb
-    from services.viewer.animate import Skinner
-    g = read_glb(write_glb(model))
-    P = arm_pose(model, 0.3, 1.2)
-    d = poses.decode(poses.encode({"position_m": P}, model.bind_rotation_xyzw, 1, 1))
-    # nodes: bind local translations, the message's rotations, the root at the message's position
-    bind_local = np.array([g["joint_world"][j][:3, 3] if PARENTS[j] < 0 else
-                           (np.linalg.inv(g["joint_world"][PARENTS[j]]) @ g["joint_world"][j])[:3, 3]
-                           for j in range(25)])
-    from bodycast.skeleton import TOPO_ORDER
-    W = np.zeros((25, 4, 4))
-    L = quat_to_mat(d["local_xyzw"])
-    for j in TOPO_ORDER:
-        M = np.eye(4)
-        M[:3, :3] = L[j]
-        M[:3, 3] = d["root_m"] if PARENTS[j] < 0 else bind_local[j]
-        W[j] = M if PARENTS[j] < 0 else W[PARENTS[j]] @ M
-    S = W @ g["inverse_bind"]
-    v = np.asarray(g["vertices"], np.float64)
-    vh = np.c_[v, np.ones(len(v))]
-    page = np.einsum("nk,nkab,nb->na", g["weights"], S[g["joints"].astype(int)], vh)[:, :3]
-    desktop, _ = Skinner(model, "lbs").pose(P)
-    err = np.linalg.norm(page - desktop, axis=1)
-    assert err.max() < 0.004 and np.median(err) < 0.001  # metres
-
-
-# ---------------------------------------------------------------------------- the server, real sockets
-def _get(url, headers=None, context=None):
-    req = urllib.request.Request(url, headers=headers or {})
-    try:
-        with urllib.request.urlopen(req, timeout=10, context=context) as r:
-            return r.status, dict(r.headers), r.read()
-    except urllib.error.HTTPError as e:
-        return e.code, dict(e.headers), e.read()
-
-
-async def _ws_session(url, sends, headers=None, wait_s=0.3):
-    from websockets.asyncio.client import connect
-    got = []
-    async with connect(url, compression=None, additional_headers=headers) as ws:
-        for m in sends:
-            await ws.send(m)
-        end = time.monotonic() + wait_s
-        while time.monotonic() < end:
-            try:
-                import asyncio
-                got.append(await asyncio.wait_for(ws.recv(), max(0.01, end - time.monotonic())))
-            except Exception:
-                break
-    return got
-
-
-def _run(coro):
-    import asyncio
-    return asyncio.run(coro)
-
-
-def test_the_server_binds_loopback_and_wants_its_token(model):
-    s = WebServer(0, token="s3cret-token")
-    assert s.bind == "127.0.0.1"
-    s.start()
-    try:
-        addr = s._server.sockets[0].getsockname()[0]
-        assert addr == "127.0.0.1"
-        base = f"http://127.0.0.1:{s.port}"
-        assert _get(base + "/")[0] == 401
-        assert _get(base + "/config.json")[0] == 401
-        assert _get(base + "/model.glb")[0] == 401
-        code, headers, body = _get(base + "/?token=s3cret-token")
-        assert code == 200 and b"main.js" in body
-        cookie = headers["Set-Cookie"]
-        assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
-        assert _get(base + "/config.json", {"Cookie": cookie.split(";")[0]})[0] == 200
-        assert _get(base + "/config.json", {"Authorization": "Bearer s3cret-token"})[0] == 200
-        assert _get(base + "/config.json", {"Authorization": "Bearer wrong"})[0] == 401
-        # the page's code is public; nothing outside its folders is served
-        code, headers, _ = _get(base + "/static/main.js")
-        assert code == 200 and headers["Content-Type"].startswith("text/javascript")
-        for bad in ("/static/../server.py", "/static/%2e%2e/server.py", "/three/../../../etc/passwd",
-                    "/three/examples/jsm/../../../../etc/passwd", "/static/.hidden", "/three/three.min.js"):
-            assert _get(base + bad)[0] == 404, bad
-        assert _get(base + "/server.py", {"Authorization": "Bearer s3cret-token"})[0] == 404
-        # a page of another site whose name was re-pointed at this address (DNS rebinding)
-        assert _get(base + "/static/main.js", {"Host": f"evil.example:{s.port}"})[0] == 403
-        assert _get(base + "/static/main.js", {"Host": f"localhost:{s.port}"})[0] == 200
-        with pytest.raises(ValueError):
-            WebServer(0, token="has;semicolon")
-        # the WebSocket: token, then origin
-        from websockets.exceptions import InvalidStatus
-        ws = f"ws://127.0.0.1:{s.port}/ws"
-        with pytest.raises(InvalidStatus) as e:
-            _run(_ws_session(ws, []))
-        assert e.value.response.status_code == 401
-        with pytest.raises(InvalidStatus) as e:
-            _run(_ws_session(ws + "?token=s3cret-token", [], {"Origin": "http://evil.example"}))
-        assert e.value.response.status_code == 403
-        assert _run(_ws_session(ws + "?token=s3cret-token", [])) is not None
-        st = s.stats()
-        assert st["refused"] == {"token": 5, "bad_origin": 1, "bad_host": 1} and st["token"] is True
-    finally:
-        s.close()
-
-
-def test_bad_websocket_input_is_dropped_and_counted(model):
-    s = WebServer(0)
-    s.start()
-    try:
-        ws = f"ws://127.0.0.1:{s.port}/ws"
-        junk = ["a text frame", b"", b"\x09" + bytes(15), b"\x02" + bytes(10),  # unknown kind, short APPLIED
-                struct.pack("<BxxxIdd", 2, 99, 1.0, 2.0),  # an APPLIED for a pose never sent
-                struct.pack("<BxxxId", 6, 12345, 1.0),  # a PONG for a ping never sent
-                struct.pack("<BBxxIff", 4, 0, 1, float("nan"), 0.0)]
-        _run(_ws_session(ws, junk))
-        _run(_ws_session(ws, [bytes(200)]))  # over the 64-byte limit: the connection is closed (1009)
-        end = time.monotonic() + 3
-        while "too_large" not in s.stats()["bad_messages"] and time.monotonic() < end:
-            time.sleep(0.05)  # (the server counts it as the connection ends)
-        bad = s.stats()["bad_messages"]
-        assert bad == {"text": 1, "empty": 1, "unknown_kind": 1, "bad_length": 1, "unknown_pose": 1,
-                       "unknown_ping": 1, "not_finite": 1, "too_large": 1}
-        # ...and the server goes on serving
-        assert _get(f"http://127.0.0.1:{s.port}/config.json")[0] == 200
-        assert any(isinstance(m, bytes) and m[0] == 5 for m in _run(_ws_session(ws, [])))  # pings
-    finally:
-        s.close()
-
-
-def test_a_browser_that_falls_behind_gets_the_newest_pose(model):
-    """A page that acknowledges nothing gets WINDOW poses, then, after ACK_TIMEOUT_S, the newest
-    one: never the backlog between."""
-    import asyncio
-    from websockets.asyncio.client import connect
-    from services.viewer.web.server import ACK_TIMEOUT_S, WINDOW
-    s = WebServer(0)
-    s.start()
-
-    async def slow():
-        async with connect(f"ws://127.0.0.1:{s.port}/ws", compression=None) as ws:
-            await asyncio.sleep(0.2)
-            for k in range(1, 101):
-                s.publish_pose(poses.encode({"position_m": np.asarray(model.joints_m), "stamp_ns": k},
-                                            model.bind_rotation_xyzw, k, 1), k, time.monotonic_ns())
-            got = []
-            end = time.monotonic() + ACK_TIMEOUT_S + 1.0
-            while time.monotonic() < end:
-                try:
-                    m = await asyncio.wait_for(ws.recv(), 0.2)
-                except asyncio.TimeoutError:
-                    continue
-                if isinstance(m, bytes) and m[0] == poses.POSE:
-                    got.append(poses.decode(m)["number"])
-            return got
-    try:
-        got = _run(slow())
-        # in order, no repeats, the newest last, and no more than the window and the newest
-        # (which of the first ones went out depends on how fast the writer ran as they came)
-        assert got == sorted(set(got)) and got[-1] == 100 and len(got) <= WINDOW + 1, got
-        assert s.stats()["superseded"] >= 100 - WINDOW - 1
-    finally:
-        s.close()
-
-
-def test_tls_with_a_self_signed_certificate_made_once(tmp_path, model):
-    from services.viewer.web.tls import ensure_certificate, server_context
-    cert, key, made = ensure_certificate(tmp_path / "tls", ["192.0.2.7", "receiver.lan"])
-    assert made and (key.stat().st_mode & 0o777) == 0o600
-    assert ensure_certificate(tmp_path / "tls", ["192.0.2.7", "receiver.lan"])[2] is False  # kept
-    from cryptography import x509
-    san = x509.load_pem_x509_certificate(cert.read_bytes()).extensions.get_extension_for_class(
-        x509.SubjectAlternativeName).value
-    assert {"localhost", "receiver.lan"} <= set(san.get_values_for_type(x509.DNSName))
-    assert {"127.0.0.1", "192.0.2.7"} <= {str(a) for a in san.get_values_for_type(x509.IPAddress)}
-    s = WebServer(0, ssl=server_context(tmp_path / "tls"))
-    s.start()
-    try:
-        ctx = ssl.create_default_context(cafile=str(cert))
-        code, headers, body = _get(f"https://127.0.0.1:{s.port}/config.json", context=ctx)
-        assert code == 200 and json.loads(body)["pose"]["bytes"] == 172
-        assert s.url().startswith("https://")
-    finally:
-        s.close()
-
-
-def test_a_taken_web_port_is_one_line_and_exit_2():
-    from helpers_bus import run
-    with socket.socket() as held:
-        held.bind(("127.0.0.1", 0))
-        held.listen()
-        port = held.getsockname()[1]
-        r = run(["viewer", "--web", str(port)], OFFSET + 150, timeout=60)
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert str(port) in r.stderr
-    r = run(["viewer", "--web", "70000"], OFFSET + 150, timeout=60)
-    assert r.returncode == 2 and "1..65535" in r.stderr
-
-
-# ---------------------------------------------------------------------------- the page in a browser
 _MISSING = browser_missing() or (None if (THREE / "build" / "three.module.js").is_file()
                                  else f"{THREE} not found (Debian package libjs-three)")
 browser = pytest.mark.skipif(_MISSING is not None, reason=f"needs a headless browser: {_MISSING}")

@@ -1,6 +1,6 @@
 """The viewer's state -> the web page's server, once per display step (:meth:`Viewer.step` calls
 :meth:`WebBridge.sync`): a new body model (its glTF, the room, the start view), each newly applied
-skeleton frame as a pose message (:mod:`.poses`), and twice a second the banner and HUD lines.
+skeleton frame as a pose message (:mod:`.pose_message`), and twice a second the banner and HUD lines.
 
 Poses follow the viewer's own timing: the frame the jitter buffer hands the desktop view is the
 one the page gets (``--jitter-ms 0``: as soon as it arrives), so a page and a window on one
@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import page, poses
+from . import page, pose_message
 
 STATUS_EVERY_S = 0.5
 
@@ -40,7 +40,7 @@ class WebBridge:
             self._frame = f
             self._number += 1
             t = time.perf_counter()
-            data = poses.encode(f, self._rest, self._number, self._scan)
+            data = pose_message.encode(f, self._rest, self._number, self._scan)
             self.encode_ms = (time.perf_counter() - t) * 1e3
             arrived = f.get("arrival_s")
             self.server.publish_pose(data, self._number, int((now if arrived is None else arrived) * 1e9))

@@ -11,7 +11,7 @@ import numpy as np
 from .. import controls
 from ..render import BACKGROUND, SKIN_GREY
 from ..room import Navigator, Room, baked_surface
-from . import poses
+from . import pose_message
 
 #: VTK / X key symbol (the controls table's names) -> the browser's KeyboardEvent.key
 DOM_KEYS = {"Up": "ArrowUp", "Down": "ArrowDown", "Left": "ArrowLeft", "Right": "ArrowRight", "Prior": "PageUp",
@@ -38,7 +38,7 @@ def config(swap_s: float) -> dict:
         "xr": {"snap_turn_rad": math.radians(SNAP_TURN_DEG), "snap_on": SNAP_ON, "snap_off": SNAP_OFF},
         "view_angle_deg": VIEW_ANGLE_DEG, "light": KEY_LIGHT, "background": list(BACKGROUND),
         "skin_grey": list(SKIN_GREY), "swap_s": float(swap_s),
-        "pose": {"bytes": poses.POSE_BYTES, "moving": list(poses.MOVING)},
+        "pose": {"bytes": pose_message.POSE_BYTES, "moving": list(pose_message.MOVING)},
     }
 
 

@@ -1,7 +1,7 @@
-// The WebSocket to the viewer (services/viewer/web/server.py has the protocol): poses in, applied
-// at once and acknowledged with the page's times; pings answered (the viewer's clock offset);
-// frames shown and the page's fps reported. Reconnects by itself (a restarted viewer, a network
-// blip): the viewer then sends the scan again and the poses resume.
+// The WebSocket to the viewer (services/viewer/web/pose_message.py and link_messages.py have the
+// protocol): poses in, applied at once and acknowledged with the page's times; pings answered (the
+// viewer's clock offset); frames shown and the page's fps reported. Reconnects by itself (a
+// restarted viewer, a network blip): the viewer then sends the scan again and the poses resume.
 const POSE = 1, APPLIED = 2, SHOWN = 3, STATS = 4, PING = 5, PONG = 6;
 
 export const pageMs = () => performance.timeOrigin + performance.now();

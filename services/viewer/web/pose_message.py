@@ -42,8 +42,8 @@ def local_rotations(frame: dict, bind_rotation_xyzw: np.ndarray) -> np.ndarray:
     """One skeleton frame (``position_m`` (25, 3) metres camera space, optional
     ``orientation_xyzw`` (25, 4) and ``has_orientation``) -> (25, 4) float64 xyzw rotation of each
     joint node relative to its parent node (the root: its world rotation), w >= 0."""
-    R = bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")),
-                           rest=bind_rotation_xyzw)
+    R = bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"),
+                                  bool(frame.get("has_orientation")), rest=bind_rotation_xyzw)
     Rp = R[np.maximum(PARENTS, 0).astype(np.int64)]
     Rp[0] = np.eye(3)
     return mat_to_quat(np.swapaxes(Rp, -1, -2) @ R)
