@@ -110,9 +110,10 @@ def _show(pg) -> np.ndarray:
 def _page_person_mask(pg):
     pg.add_style_tag(content=HIDE_TEXTS)
     with_person = _show(pg)
+    f = _state(pg)["frames"]
     pg.evaluate("() => { for (const m of window.bodycast.scene.models) m.root.visible = false;"
                 " window.bodycast.scene.dirty = true; }")
-    time.sleep(0.3)
+    wait_page(pg, f"window.bodycast.state.frames > {f}", 20)  # drawn without the person
     import cv2
     room_only = cv2.imdecode(np.frombuffer(pg.screenshot(), np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
     pg.evaluate("() => { for (const m of window.bodycast.scene.models) m.root.visible = true;"
@@ -193,8 +194,7 @@ def test_the_page_follows_pose_updates(live, model):
     print(f"pose B: IoU page vs desktop {iou_b:.3f}; against pose A {change:.3f}")
     assert iou_b >= 0.9 and change < 0.85
     a0 = _state(pg)["posesApplied"]
-    time.sleep(1.0)
-    assert _state(pg)["posesApplied"] - a0 > 15  # at the stream's rate (30 Hz), give or take
+    wait_page(pg, f"window.bodycast.state.posesApplied > {a0 + 15}", 20)  # and it goes on (the rate: bench web)
 
 
 @browser
@@ -225,9 +225,9 @@ def test_the_desktop_viewers_keys_move_the_page_view(live, model):
     nav.orbit(math.radians(0.4) * 50)
     pg.mouse.wheel(0, -100)
     nav.walk(0.15)
-    time.sleep(0.2)
-    got = pg.evaluate("() => window.bodycast.nav.eye")
-    assert np.allclose(got, nav.eye, atol=2e-3), (got, nav.eye)
+    # (the wheel's event may reach the page after wheel() returns)
+    wait_page(pg, "(([x, y, z]) => Math.hypot(x - %r, y - %r, z - %r) < 2e-3)(window.bodycast.nav.eye)"
+              % tuple(float(x) for x in nav.eye), 20)
     # ? shows the help (the controls table), h hides the HUD
     pg.keyboard.press("?")
     assert pg.evaluate("() => !document.getElementById('help').hidden")
@@ -247,13 +247,13 @@ def test_two_browsers_and_a_new_scan_swaps_in_without_a_reload(live, model):
     for pg in (first, second):
         wait_page(pg, "window.bodycast.state.scanId === 2", 30)
     assert _state(first)["boot"] == boot  # the same page, no reload
-    time.sleep(1.2)  # past the cross-fade (swap_s)
-    assert first.evaluate("() => window.bodycast.scene.models.length") == 1
+    wait_page(first, "window.bodycast.scene.models.length === 1", 30)  # the old model gone after the cross-fade
+    t = time.monotonic()
     n = [_state(pg)["posesApplied"] for pg in (first, second)]
-    time.sleep(0.7)
-    assert all(_state(pg)["posesApplied"] > k for pg, k in zip((first, second), n))
-    web = get_json(f"http://127.0.0.1:{WEB_PORT}/latency.json?since={time.monotonic() - 1}")
-    assert len(web["applied"]) > 20  # both pages acknowledge poses
+    for pg, k in zip((first, second), n):
+        wait_page(pg, f"window.bodycast.state.posesApplied > {k + 10}", 20)
+    web = get_json(f"http://127.0.0.1:{WEB_PORT}/latency.json?since={t}")
+    assert len(web["applied"]) >= 20  # both pages acknowledge poses
 
 
 @browser
@@ -326,6 +326,11 @@ XR_STAND_IN = r"""
 """
 
 
+def _frames_pass(pg, n: int) -> None:
+    """Until the page has rendered ``n`` more frames."""
+    wait_page(pg, f"window.bodycast.state.frames > {_state(pg)['frames'] + n}", 30)
+
+
 @browser
 def test_entering_vr_through_a_webxr_stand_in(live, model):
     pg = live.page(XR_STAND_IN)
@@ -338,8 +343,7 @@ def test_entering_vr_through_a_webxr_stand_in(live, model):
     assert req["mode"] == "immersive-vr" and "local-floor" in req["init"]["optionalFeatures"]
     assert pg.evaluate("() => window.__xr.space") == "local-floor"
     f0 = _state(pg)["frames"]
-    time.sleep(0.5)
-    assert _state(pg)["frames"] > f0 + 10  # the session's frames render the room and person
+    wait_page(pg, f"window.bodycast.state.frames > {f0 + 10}", 20)  # the session's frames render the room and person
 
     def head():
         return pg.evaluate("() => { const h = window.bodycast.xr.head(), f = window.bodycast.xr.headForward();"
@@ -351,27 +355,30 @@ def test_entering_vr_through_a_webxr_stand_in(live, model):
     assert np.allclose([h["h"][0], h["h"][2]], [nav_eye[0], nav_eye[2]], atol=0.05)
     assert abs(h["h"][1] - (room.floor_y + 1.6)) < 0.05 and h["f"][2] > 0.99
     # head tracking: turning the head 90 degrees left turns the view (towards +X, the sensor's left)
+    # (each step waits for the session's frames to show it: a busy machine renders them late)
     pg.evaluate("() => { window.__xr.head.yaw = Math.PI / 2; }")
-    time.sleep(0.2)
-    assert head()["f"][0] > 0.99
+    wait_page(pg, "window.bodycast.xr.headForward().x > 0.99", 20)
     pg.evaluate("() => { window.__xr.head.yaw = 0; }")
-    time.sleep(0.2)
+    wait_page(pg, "window.bodycast.xr.headForward().z > 0.99", 20)
     # left thumbstick forward: walks the way the head looks, and never through the far wall
+    x0, x1, y0, y1, z0, z1 = room.bounds
     before = head()["h"]
     pg.evaluate("() => { window.__xr.sticks.left = [0, -1]; }")
-    time.sleep(0.5)
+    wait_page(pg, f"window.bodycast.xr.head().z > {before[2] + 0.2}", 20)
     mid = head()["h"]
-    assert mid[2] - before[2] > 0.2 and abs(mid[0] - before[0]) < 0.05
-    time.sleep(5.5)  # at 1.2 m/s: far past the far wall without the bound
+    assert abs(mid[0] - before[0]) < 0.05
+    wait_page(pg, f"window.bodycast.xr.head().z > {z1 - 0.3 - 0.02}", 60)
+    _frames_pass(pg, 30)  # pushing on (30 frames: up to 3.6 m at 1.2 m/s without the bound)
     pg.evaluate("() => { window.__xr.sticks.left = [0, 0]; }")
-    x0, x1, y0, y1, z0, z1 = room.bounds
     end = head()["h"]
     assert abs(end[2] - (z1 - 0.3)) < 0.02, (end, z1)
-    # right thumbstick: one snap turn of 30 degrees per push (to the right: the view turns to -X)
+    # right thumbstick: one snap turn of 30 degrees per push (to the right: the view turns to -X),
+    # however long it is held
     pg.evaluate("() => { window.__xr.sticks.right = [1, 0]; }")
-    time.sleep(0.3)
+    wait_page(pg, "window.bodycast.xr.turns >= 1", 20)
+    _frames_pass(pg, 10)
     pg.evaluate("() => { window.__xr.sticks.right = [0, 0]; }")
-    time.sleep(0.2)
+    _frames_pass(pg, 5)
     f = head()["f"]
     assert pg.evaluate("() => window.bodycast.xr.turns") == 1
     assert abs(math.degrees(math.atan2(f[0], f[2])) + 30) < 1.0, f

@@ -5,6 +5,7 @@ import asyncio
 import json
 import struct
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -43,9 +44,13 @@ def test_every_page_gets_the_latest_status_and_scan_a_late_one_too():
         ws = f"ws://127.0.0.1:{s.port}/ws"
         s.send_status({"state": "waiting", "message": "one", "hud": []})
         s.send_status({"state": "live", "message": "two", "hud": ["render 30 fps"]})
-        assert until(lambda: s.socket._latched.get("status", "").find("two") > 0)
+        want = [{"type": "status", "state": "live", "message": "two", "hud": ["render 30 fps"]}]
+        # (a page that connects before the loop took the second status in gets the first)
+        assert until(lambda: [json.loads(m) for m in ws_session(ws) if isinstance(m, str)] == want)
+        model = SimpleNamespace(scan_id=4, vertices_m=np.zeros((3, 3)), faces=np.array([[0, 1, 2]]))
+        s.loop.call_soon_threadsafe(s.socket.send_text, "scan", lm.scan_text(model, s.session, {}))  # (its thread)
         texts = [json.loads(m) for m in ws_session(ws) if isinstance(m, str)]
-        assert texts == [{"type": "status", "state": "live", "message": "two", "hud": ["render 30 fps"]}]
+        assert [t["type"] for t in texts] == ["scan", "status"] and texts[0]["key"] == f"{s.session}-4"
 
 
 async def _page(port: int, publish, acknowledge: bool, until_number: int, timeout_s: float) -> list:

@@ -83,7 +83,8 @@ class Routes:
             counter[key] += 1
 
     async def __call__(self, connection, request) -> Response | None:
-        """The response to ``request`` (websockets' Request), or None for a WebSocket handshake to go on."""
+        """The response to ``request`` (websockets' Request; ``connection``, its ServerConnection, is
+        not needed), or None for a WebSocket handshake to go on."""
         refused = self.access.refusal(request.path, request.headers)
         if refused is not None:
             reason, status = refused
@@ -100,7 +101,8 @@ class Routes:
         if r is None:
             self._count(self._http, "not_found")
             return response(404, b"not found\n", "text/plain")
-        self._count(self._http, "code" if url.path.startswith(PUBLIC) else (url.path.rsplit("/", 1)[-1] or "index.html"))
+        name = "code" if url.path.startswith(PUBLIC) else (url.path.rsplit("/", 1)[-1] or "index.html")
+        self._count(self._http, name)
         return r
 
     async def _route(self, path: str, query: str) -> Response | None:
