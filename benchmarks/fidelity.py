@@ -184,8 +184,8 @@ def measure(person=None, joint_map=None, imperfections: bool = True, method: str
 
     from .rigger import capture_views
 
-    if method not in ("skin", "cages"):
-        raise ValueError(f"method {method!r}: skin or cages")
+    if method not in ("skin", "cages", "template"):
+        raise ValueError(f"method {method!r}: skin, cages or template")
     if skinning not in ("dqs", "lbs"):
         raise ValueError(f"skinning {skinning!r}: dqs or lbs")
     note = progress or (lambda done, total, what: None)
@@ -360,7 +360,7 @@ def add_arguments(p: argparse.ArgumentParser):
     p.add_argument("--joint-map", type=input_file, default=None,
                    help="the person's joint map JSON (Kinect joint -> node name; CesiumMan's is found by name)")
     p.add_argument("--imperfections", choices=("on", "off"), default="on", help="sensor noise, flying pixels, joint jitter")
-    p.add_argument("--method", choices=("skin", "cages"), default="skin", help="the rigger's skinning method")
+    p.add_argument("--method", choices=("skin", "cages", "template"), default="skin", help="the rigger's skinning method")
     p.add_argument("--skinning", choices=("dqs", "lbs"), default="dqs", help="the receiver's skinning")
     p.add_argument("--session", default="default", help="synthetic session with a motion phase")
     p.add_argument("--gait", default="procedural", help="procedural, or a BVH walk (e.g. CMU 131_01.bvh)")

@@ -89,24 +89,25 @@ class _Run:
 
 
 def measure(runs: int = 3, imperfections: bool = False, offset: int | None = None, timeout_s: float = 120.0,
-            progress=None, on_model=None) -> dict:
+            progress=None, on_model=None, method: str = "skin") -> dict:
     """The fields of the module docstring. ``progress(done_runs, runs)`` after each run;
     ``on_model(BodyModel)`` gets the last ``scan.body`` model the rigger sent. ``offset``: the
     children's port offset (default: a free one, :mod:`benchmarks.ports`)."""
     from .rigger import synthetic_capture
 
     cap, _, _ = synthetic_capture(bool(imperfections))
-    out = with_free_offset(lambda off: _pipeline(cap, runs, off, timeout_s, progress, on_model), offset)
+    out = with_free_offset(lambda off: _pipeline(cap, runs, off, timeout_s, progress, on_model, method), offset)
     out["imperfections"] = bool(imperfections)
     return out
 
 
-def _pipeline(cap: dict, runs: int, offset: int, timeout_s: float, progress, on_model) -> dict:
+def _pipeline(cap: dict, runs: int, offset: int, timeout_s: float, progress, on_model, method: str = "skin") -> dict:
     from bodycast.model import BodyModel
     from services.viewer.animate import Skinner
 
     bodies = {"bodies": [cap["front"]["body"]]}  # the scanning pose, as the sensor sees it meanwhile
     env = loopback_env(offset)
+    env["BODYCAST_RIGGER_METHOD"] = method
     net = registry.Network.from_env(env)
     procs = [spawn(["-m", "bodycast.cli", name], env) for name in ("rigger", "streamer")]
     tx = Bus("segmenter", net=net)  # stands in for the segmenter and the sensor, taps scan.body
@@ -197,9 +198,10 @@ def _pipeline(cap: dict, runs: int, offset: int, timeout_s: float, progress, on_
 def add_arguments(p):
     p.add_argument("--runs", type=positive_int, default=3, help="captures to send through the pipeline, one after another")
     p.add_argument("--imperfections", action="store_true", help="sensor noise, flying pixels, joint jitter on")
+    p.add_argument("--method", default="skin", choices=("skin", "cages", "template"), help="the rigger's method")
     add_json_flag(p)
 
 
 def run(args) -> int:
     print(f"bench scan: {args.runs} captures through rigger -> streamer -> receiver processes", file=sys.stderr)
-    return emit(measure(args.runs, args.imperfections), args.json)
+    return emit(measure(args.runs, args.imperfections, method=args.method), args.json)

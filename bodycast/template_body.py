@@ -36,7 +36,7 @@ import numpy as np
 from scipy import sparse
 
 from . import paths
-from .makehuman import _KINECT, DM_TO_M, N_BODY, _ranges, _read_obj
+from .makehuman import _KINECT, DM_TO_M, N_BODY, PersonMissing, _ranges, _read_obj
 from .skeleton import INDEX, JOINTS, N_JOINTS
 
 N_FULL = 19158  # body + helper geometry: the targets index these
@@ -122,8 +122,9 @@ class Template:
         return self.joint_matrix @ self.blend(w)
 
 
-class TemplateMissing(FileNotFoundError):
-    """The template's targets are not where ``scripts/fetch-person.sh`` puts them."""
+class TemplateMissing(PersonMissing):
+    """The template's targets are not where ``scripts/fetch-person.sh`` puts them (a kind of
+    PersonMissing: tests that need the template skip, as those that need the demo person do)."""
 
 
 def default_folder() -> Path:

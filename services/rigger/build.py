@@ -7,7 +7,10 @@ screened Poisson + trimming, :mod:`surface`) with bone-heat skin weights (:mod:`
 ``method="cages"`` the thesis's construction (21 rigid cages cut from the two views, strips,
 linking meshes, prefab hands and feet; :mod:`cages`) with one influence per vertex; then
 the texture atlas (:mod:`atlas`; vertices on chart borders are duplicated and copy their
-weights), bind pose (:mod:`bones`). The model lives in the front frame's camera space.
+weights), bind pose (:mod:`bones`). ``method="template"`` fits the parametric MakeHuman body
+instead (:mod:`template`: shape, displacement layer, its own weights and UV texture) and needs
+only the front view: without a back view (``back`` absent or None) the alignment is skipped.
+The model lives in the front frame's camera space.
 """
 from __future__ import annotations
 
@@ -36,7 +39,7 @@ def new_scan_id() -> int:
 @dataclass
 class Params:
     """Tuning knobs (main.py fills them from its SETTINGS)."""
-    method: str = "skin"  # skin | cages
+    method: str = "skin"  # skin | cages | template
     poisson_depth: int = 8
     trim_m: float = 0.06
     overlap_radius_m: float = 0.012
@@ -50,6 +53,7 @@ class Params:
     atlas_px: int = 1024
     jpeg_quality: int = 90
     heat_voxel_m: float = 0.02
+    template_px: int = 512
 
 
 @dataclass
@@ -109,6 +113,8 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
         raise CaptureError("view_missing", "no capture")
     front, back = capture.get("front"), capture.get("back")
     check_view("front", front, p.min_view_vertices)
+    if p.method == "template" and back is None:  # one view is enough for the template
+        return _template_model(front, None, None, p, rep, t_all, scan_id)
     check_view("back", back, p.min_view_vertices)
     rep.bone_diff = skeleton_fit.check_same_person(front["body"], back["body"], p.max_bone_diff)
     al = align.align_views(front, back, p.max_joint_rmse_m, p.max_icp_rmse_m, use_icp=p.icp,
@@ -118,6 +124,8 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
     rep.silhouette_rmse_m, rep.silhouette_points, rep.silhouette_shift_m = al.sil_rmse_m, al.sil_points, al.sil_shift_m
     t = lap("align", t)
     T = al.T
+    if p.method == "template":
+        return _template_model(front, back, T, p, rep, t_all, scan_id, al)
     parts = None
     if p.method == "cages":  # the thesis's construction: its own mesh from the two views
         cm = cages.build_cages(front, back, T, al.swapped)
@@ -157,7 +165,7 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
         joints_m, bind_q = bones.bind_pose(front["body"])
         sj, sw, _ = weights.bone_heat(V, F, Vn, joints_m, solve_voxel_m=p.heat_voxel_m)
     else:
-        raise ValueError(f"unknown method {p.method!r}: skin or cages")
+        raise ValueError(f"unknown method {p.method!r}: skin, cages or template")
     t = lap("weights", t)
     at = atlas.build_atlas(V, F, Vn, front, back, T, p.atlas_px, p.jpeg_quality)
     rep.seen_fraction = at.seen_fraction
@@ -172,5 +180,35 @@ def build_model(capture: dict, p: Params = Params(), scan_id: int | None = None)
                       build_s=build_s, icp_rmse_m=al.icp_rmse_m if np.isfinite(al.icp_rmse_m) else None,
                       boundary_length_m=rep.boundary_length_m,
                       silhouette_rmse_m=al.sil_rmse_m if np.isfinite(al.sil_rmse_m) else None)
+    rep.vertices, rep.faces = len(model.vertices_m), len(model.faces)
+    return model, rep
+
+
+def _template_model(front: dict, back: dict | None, T: np.ndarray | None, p: Params, rep: Report, t_all: float,
+                    scan_id: int | None, al=None) -> tuple[BodyModel, Report]:
+    """The ``template`` method's model (back and T None for a front-only capture)."""
+    from bodycast import template_body
+    from .template.build import build_template_body
+
+    try:
+        tmpl = template_body.load()
+    except template_body.TemplateMissing as e:
+        raise CaptureError("surface_failed", str(e)) from e
+    joints_m, bind_q = bones.bind_pose(front["body"])
+    tb = build_template_body(tmpl, front, back, T, joints_m, bind_q, p.template_px, p.jpeg_quality)
+    rep.timings_s.update(tb.timings_s)
+    rep.fit_rmse_m = tb.fit_rmse_m
+    rep.seen_fraction = tb.seen_fraction
+    rep.boundary_length_m = 0.0  # the template's mesh is closed and the layer only moves vertices
+    rep.surface_vertices = template_body.N_BODY
+    build_s = time.perf_counter() - t_all
+    rep.timings_s["total"] = round(build_s, 4)
+    sil = al.sil_rmse_m if al is not None and np.isfinite(al.sil_rmse_m) else None
+    icp = al.icp_rmse_m if al is not None and np.isfinite(al.icp_rmse_m) else None
+    model = BodyModel(scan_id=new_scan_id() if scan_id is None else int(scan_id), method="template",
+                      vertices_m=tb.vertices_m, faces=tb.faces, uv=tb.uv, texture_jpeg=tb.texture_jpeg,
+                      joints_m=joints_m, bind_rotation_xyzw=bind_q, skin_joints=tb.skin_joints,
+                      skin_weights=tb.skin_weights, normals=tb.normals, build_s=build_s, icp_rmse_m=icp,
+                      boundary_length_m=0.0, silhouette_rmse_m=sil)
     rep.vertices, rep.faces = len(model.vertices_m), len(model.faces)
     return model, rep

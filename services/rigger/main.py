@@ -20,7 +20,7 @@ from .build import Params, build_model
 SETTINGS = [
     *COMMON,
     *scoped("rigger", settings_from(Params, {
-        "method": "skinning method: skin (bone-heat weights, 4 influences) or cages (the thesis's 21 rigid parts + linking meshes)",
+        "method": "skinning method: skin (bone-heat weights, 4 influences), cages (the thesis's 21 rigid parts + linking meshes) or template (the parametric MakeHuman body fitted to the views; the front view alone is enough)",
         "poisson_depth": "screened Poisson octree depth (8: ~9 mm cells, ~30k vertices; 7: coarser and faster)",
         "trim_m": "drop Poisson surface farther than this from any observed point (where also sparsely supported), metres",
         "silhouette": "refine the skeleton alignment by the views' outlines (each view's rim on the other camera's silhouette)",
@@ -32,7 +32,8 @@ SETTINGS = [
         "atlas_px": "texture atlas width in pixels (height is half)",
         "jpeg_quality": "JPEG quality of the atlas",
         "heat_voxel_m": "grid of the decimated copy the bone-heat weights are solved on, metres (0 = the full mesh)",
-    }, choices={"method": ("skin", "cages")})),
+        "template_px": "side of the template method's square texture in its UV layout, pixels",
+    }, choices={"method": ("skin", "cages", "template")})),
 ]
 
 

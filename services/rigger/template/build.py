@@ -1,0 +1,93 @@
+"""The template chain: aligned views in, a closed skinned textured template body out.
+
+1. observed points: the front view's vertices, and the back view's placed by ``T`` (back camera
+   -> front camera; none for a front-only capture), with outward normals from their own faces;
+   their rims (2 rings) are left out of the shape fit, where depth is least reliable;
+2. shape + bind pose (:mod:`.fit`): the template posed on the front skeleton, target weights by
+   bounded least squares on bone lengths and point-to-plane pairs;
+3. displacement layer (:mod:`.displace`) along the posed normals, from every observed point;
+4. skin weights: the template's own (25 Kinect influences), carried through the displacement
+   (a vertex keeps its weights, it only moves along its normal);
+5. texture (:mod:`.bake`) in the template's UV layout; vertices on UV seams are duplicated.
+
+The body is closed whatever the views saw: the template's mesh is (0 open edges), and the
+displacement only moves its vertices. Everything in the front camera space, metres.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bodycast.mesh import vertex_normals
+from bodycast.template_body import Template
+
+from .. import rigid, surface, view_mesh
+from . import bake, displace, fit
+
+#: influences of the neck and head: the back of the head is hair, not the face seen through it
+_HEAD_INFLUENCES = (2, 3)
+#: influences of hands and feet (Wrist, Hand, Ankle; their displacement is bounded tighter)
+_LIMB_INFLUENCES = (6, 7, 10, 11, 14, 18)
+
+
+@dataclass
+class TemplateBody:
+    vertices_m: np.ndarray  # (M, 3) float32, UV seam vertices duplicated
+    faces: np.ndarray  # (F, 3) int32
+    uv: np.ndarray  # (M, 2) float32
+    normals: np.ndarray  # (M, 3) float32
+    skin_joints: np.ndarray  # (M, 4) uint8
+    skin_weights: np.ndarray  # (M, 4) float32
+    texture_jpeg: bytes
+    shape_weights: np.ndarray  # (K,) float64
+    displacement_m: np.ndarray  # (13380,) float32 offsets along the posed normals
+    fit_rmse_m: float  # RMS distance of the observed points to the final surface
+    seen_fraction: float
+    inferred_fraction: float
+    timings_s: dict = field(default_factory=dict)
+
+
+def observed(front: dict, back: dict | None, T: np.ndarray | None):
+    """-> (points (P, 3), normals (P, 3), inner (P,) bool: off the views' rims), front frame."""
+    Ps, Ns, inner = [], [], []
+    for view, Tv in ((front, np.eye(4)), (back, T)):
+        if view is None:
+            continue
+        m = view["mesh"]
+        Ps.append(rigid.apply(Tv, m["vertices_m"]))
+        Ns.append(view_mesh.normals(m) @ Tv[:3, :3].T)
+        inner.append(~view_mesh.near_boundary(m, 2))
+    return np.concatenate(Ps), np.concatenate(Ns), np.concatenate(inner)
+
+
+def build_template_body(t: Template, front: dict, back: dict | None, T: np.ndarray | None,
+                        joints_m: np.ndarray, bind_xyzw: np.ndarray, texture_px: int = 512,
+                        jpeg_quality: int = 90, fit_rounds: int = 4) -> TemplateBody:
+    """Front view (+ back view and its (4, 4) back -> front transform, or None, None), the
+    bind skeleton ((25, 3) metres, (25, 4) xyzw bone frames; the front's) -> :class:`TemplateBody`."""
+    tm = {}
+    t0 = time.perf_counter()
+    P, Pn, inner = observed(front, back, T)
+    f = fit.fit_shape(t, joints_m, bind_xyzw, P[inner], Pn[inner], rounds=fit_rounds)
+    tm["fit"] = round(time.perf_counter() - t0, 4)
+    t0 = time.perf_counter()
+    limb = np.isin(t.skin_joints[:, 0], _LIMB_INFLUENCES)
+    d, _ = displace.displacement(f.vertices_m, f.normals, t.faces, P, Pn, limb=limb)
+    V = f.vertices_m + d[:, None] * f.normals
+    N = vertex_normals(V, t.faces)
+    rms = surface.rms_distance(P[inner], V, t.faces)
+    tm["displace"] = round(time.perf_counter() - t0, 4)
+    t0 = time.perf_counter()
+    src = t.uv_vertex
+    views = [(front["mesh"], np.eye(4))] + ([(back["mesh"], T)] if back is not None else [])
+    head = np.isin(t.skin_joints[:, 0], _HEAD_INFLUENCES)[t.faces].all(1)
+    bk = bake.bake(V[src], N[src], t.uv, t.uv_faces, views, texture_px, jpeg_quality, through_faces=~head)
+    tm["bake"] = round(time.perf_counter() - t0, 4)
+    return TemplateBody(vertices_m=V[src].astype(np.float32), faces=t.uv_faces.astype(np.int32),
+                        uv=t.uv.astype(np.float32), normals=N[src].astype(np.float32),
+                        skin_joints=t.skin_joints[src].astype(np.uint8), skin_weights=t.skin_weights[src],
+                        texture_jpeg=bk.texture_jpeg, shape_weights=f.weights, displacement_m=d.astype(np.float32),
+                        fit_rmse_m=rms, seen_fraction=bk.seen_fraction, inferred_fraction=bk.inferred_fraction,
+                        timings_s=tm)
