@@ -112,12 +112,14 @@ def test_shape_fit_finds_a_different_body(tmpl):
     w[tmpl.names.index("universal-male-young-averagemuscle-maxweight.target.gz")] = 0.6
     J, q, V, N = _posed_shape(tmpl, w)
     front = N[:, 2] < -0.2  # what a camera at the origin sees
-    f0 = fit.fit_shape(tmpl, J, q, V[front], N[front], rounds=0)
+    base = np.zeros(tmpl.n_shapes)  # the base body on the same skeleton, no fit
+    V0 = pose.posed(tmpl.body(base), tmpl.skin_joints, tmpl.skin_weights, pose.pose_matrices(tmpl.joints(base), J, q))
     f = fit.fit_shape(tmpl, J, q, V[front], N[front], rounds=4)
-    e0 = np.linalg.norm(f0.vertices_m - V, axis=1).mean()
+    e0 = np.linalg.norm(V0 - V, axis=1).mean()
     e = np.linalg.norm(f.vertices_m - V, axis=1).mean()
     print(f"\nshape fit: {1e3 * e0:.1f} -> {1e3 * e:.2f} mm mean vertex error, weights {np.round(f.weights, 2)}")
-    assert e0 > 0.005 and e < 0.002  # (the weights themselves are not unique: several targets overlap)
+    assert e0 > 0.01 and e < 0.002  # (the weights themselves are not unique: several targets overlap)
+    np.testing.assert_allclose(f.stretch, 1.0, atol=0.05)  # the bones' lengths are the template's own
 
 
 def test_displacement_hugs_seen_points_fades_where_unseen_and_is_bounded():

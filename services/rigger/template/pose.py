@@ -2,30 +2,45 @@
 
 The template's rest joints (template frame, metres) and a capture's joints (camera space, metres)
 each get their bone frames from :func:`bodycast.bone_frames.bone_rotations` (the viewer's own
-function), and :func:`bodycast.bone_frames.skin_matrices` maps rest to capture: every joint lands
+function). Bone ``j``'s transform takes a rest point ``x`` to::
+
+    M_j x = c_j + Rp_j diag(1, s_j, 1) Rb_j^T (x - J_j)
+
+(``J``/``Rb`` rest joint and frame, ``c``/``Rp`` the capture's, ``s_j`` a stretch along the bone:
+rigs place their joints differently, so a person's bones need not have the template's lengths;
+``s = 1`` is :func:`bodycast.bone_frames.skin_matrices`' rigid transform). Every joint lands
 exactly on the capture's joint, every bone turns onto the capture's bone direction.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from bodycast.bone_frames import bone_rotations, skin_matrices
+from bodycast.bone_frames import bone_rotations
+from bodycast.rotations import quat_to_mat
 from bodycast.skinning import lbs
 
 
-def pose_matrices(rest_joints_m: np.ndarray, joints_m: np.ndarray, rot_xyzw: np.ndarray) -> np.ndarray:
+def frames(rest_joints_m: np.ndarray, rot_xyzw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """-> ((25, 3, 3) rest bone frames, (25, 3, 3) target bone frames), columns X, Y, Z."""
+    return quat_to_mat(bone_rotations(rest_joints_m)), quat_to_mat(np.asarray(rot_xyzw, np.float64))
+
+
+def pose_matrices(rest_joints_m: np.ndarray, joints_m: np.ndarray, rot_xyzw: np.ndarray,
+                  stretch: np.ndarray | None = None) -> np.ndarray:
     """(25, 3) rest joints (template frame), (25, 3) target joints and (25, 4) their bone frames
-    (camera space) -> (25, 4, 4) float64 skinning transforms rest -> target."""
-    return skin_matrices(rest_joints_m, bone_rotations(rest_joints_m), joints_m, rot_xyzw)
+    (camera space), optional (25,) stretch along each bone -> (25, 4, 4) float64 transforms."""
+    Rb, Rp = frames(rest_joints_m, rot_xyzw)
+    s = np.ones(len(Rb)) if stretch is None else np.asarray(stretch, np.float64)
+    S = np.zeros((len(Rb), 3, 3))
+    S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = 1.0, s, 1.0
+    A = Rp @ S @ np.swapaxes(Rb, -1, -2)
+    M = np.zeros((len(Rb), 4, 4))
+    M[:, :3, :3] = A
+    M[:, :3, 3] = np.asarray(joints_m, np.float64) - np.einsum("jab,jb->ja", A, np.asarray(rest_joints_m, np.float64))
+    M[:, 3, 3] = 1.0
+    return M
 
 
 def posed(rest_m: np.ndarray, skin_joints: np.ndarray, skin_weights: np.ndarray, M: np.ndarray) -> np.ndarray:
     """(N, 3) rest vertices -> (N, 3) float64 posed vertices (LBS with (25, 4, 4) ``M``)."""
     return lbs(rest_m, skin_joints.astype(np.int64), skin_weights, M).astype(np.float64)
-
-
-def blended_rotations(skin_joints: np.ndarray, skin_weights: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) float64: each vertex's weighted sum of its influences' rotations (the linear part
-    of its LBS transform; how a rest-frame offset at the vertex moves when posed)."""
-    R = M[:, :3, :3]
-    return np.einsum("nk,nkij->nij", skin_weights.astype(np.float64), R[skin_joints.astype(np.int64)])
