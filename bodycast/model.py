@@ -14,7 +14,7 @@ from .skeleton import PARENTS
 @dataclass
 class BodyModel:
     scan_id: int
-    method: str  # "skin" | "cages"
+    method: str  # "skin" | "cages" | "template"
     vertices_m: np.ndarray  # (N, 3) float32
     faces: np.ndarray  # (F, 3) int32, counter-clockwise seen from outside
     uv: np.ndarray  # (N, 2) float32 in [0, 1], v down (glTF)
@@ -29,6 +29,10 @@ class BodyModel:
     icp_rmse_m: float | None = None
     boundary_length_m: float | None = None
     silhouette_rmse_m: float | None = None  # alignment residual: RMS outline mismatch of the two views, metres
+    #: template method only: what the receiver needs to rebuild the body from its own copy of the
+    #: template (bodycast.template_codec): {"id": str, "shape_weights": (K,) float32,
+    #: "bone_stretch": (25,) float32, "displacement_m": (13380,) float32 offsets along the normals}
+    template: dict | None = None
 
     def to_msg(self) -> dict:
         mesh = {"vertices_m": np.asarray(self.vertices_m, np.float32), "faces": np.asarray(self.faces, np.int32),
@@ -45,6 +49,11 @@ class BodyModel:
         for k in ("build_s", "icp_rmse_m", "boundary_length_m", "silhouette_rmse_m"):
             if getattr(self, k) is not None:
                 d[k] = float(getattr(self, k))
+        if self.template is not None:
+            tp = self.template
+            d["template"] = {"id": str(tp["id"]), "shape_weights": np.asarray(tp["shape_weights"], np.float32),
+                             "bone_stretch": np.asarray(tp["bone_stretch"], np.float32),
+                             "displacement_m": np.asarray(tp["displacement_m"], np.float32)}
         return d
 
     @classmethod
@@ -55,4 +64,5 @@ class BodyModel:
                    bind_rotation_xyzw=d["bind_rotation_xyzw"], skin_joints=d["skin_joints"],
                    skin_weights=d["skin_weights"], normals=m.get("normals"), parts=d.get("parts"),
                    build_s=d.get("build_s"), icp_rmse_m=d.get("icp_rmse_m"),
-                   boundary_length_m=d.get("boundary_length_m"), silhouette_rmse_m=d.get("silhouette_rmse_m"))
+                   boundary_length_m=d.get("boundary_length_m"), silhouette_rmse_m=d.get("silhouette_rmse_m"),
+                   template=d.get("template"))

@@ -4,7 +4,9 @@ Used by the streamer (:func:`encode`) and every receiver (:func:`decode`).
 
 Codec names: ``draco-jpeg/1`` (texture sent as JPEG) and ``draco-webp/1`` (texture sent as
 WebP; the receiver re-encodes it as JPEG at quality 95 so ``BodyModel.texture_jpeg`` always
-holds JPEG bytes).
+holds JPEG bytes), and ``template-jpeg/1`` (:mod:`bodycast.template_codec`: a ``template``
+method model as its shape weights, quantised displacements and texture; :func:`encode` picks
+it for such a model when the texture format is JPEG, :func:`decode` hands it over).
 
 Payload layout (version 1): one msgpack map (binary values as msgpack bin)::
 
@@ -52,7 +54,7 @@ VERSION = 1
 DEFAULT_QUALITY = 85
 DEFAULT_MAX_BYTES = 1_000_000
 DEFAULT_MAX_VERTEX_ERROR_M = 0.001
-CODECS = ("draco-jpeg/1", "draco-webp/1")
+CODECS = ("draco-jpeg/1", "draco-webp/1", "template-jpeg/1")
 
 
 class ScanCodecError(ReasonError):
@@ -114,6 +116,9 @@ def encode(model: BodyModel, quality: int = DEFAULT_QUALITY, texture_format: str
     """BodyModel -> (codec name, payload bytes). See the module docstring for the layout."""
     if texture_format not in ("jpeg", "webp"):
         raise ValueError("texture_format must be jpeg or webp")
+    from . import template_codec
+    if texture_format == "jpeg" and template_codec.can_encode(model):
+        return template_codec.encode(model, quality=quality, max_bytes=max_bytes)
     v = np.ascontiguousarray(model.vertices_m, np.float32)
     f = np.ascontiguousarray(model.faces, np.uint32)
     n = len(v)
@@ -157,6 +162,9 @@ def decode(codec_name: str, payload: bytes, scan_id: int = 0) -> BodyModel:
     Raises :class:`ScanCodecError` for unknown codecs and corrupt payloads."""
     if codec_name not in CODECS:
         raise ScanCodecError("unknown_codec", f"{codec_name!r}; this build reads {', '.join(CODECS)}")
+    if codec_name == "template-jpeg/1":
+        from . import template_codec
+        return template_codec.decode(payload, scan_id)
     try:
         d = msgpack.unpackb(bytes(payload), raw=False)
     except Exception as e:

@@ -36,6 +36,10 @@ import numpy as np
 from scipy import sparse
 
 from . import paths
+from .bone_frames import bone_rotations
+from .mesh import vertex_normals
+from .rotations import quat_to_mat
+from .skinning import lbs
 from .makehuman import _KINECT, DM_TO_M, N_BODY, PersonMissing, _ranges, _read_obj
 from .skeleton import INDEX, JOINTS, N_JOINTS
 
@@ -120,6 +124,52 @@ class Template:
     def joints(self, w: np.ndarray) -> np.ndarray:
         """(K,) weights -> (25, 3) float64 Kinect joints of that shape, metres, template frame."""
         return self.joint_matrix @ self.blend(w)
+
+
+def pose_matrices(rest_joints_m: np.ndarray, joints_m: np.ndarray, rot_xyzw: np.ndarray,
+                  stretch: np.ndarray | None = None) -> np.ndarray:
+    """The template posed on a skeleton: bone ``j`` takes a rest point ``x`` to
+    ``c_j + Rp_j diag(1, s_j, 1) Rb_j^T (x - J_j)`` (``J``/``Rb`` the (25, 3) rest joints and their
+    :func:`bodycast.bone_frames.bone_rotations` frames, ``c``/``Rp`` the (25, 3) target joints and
+    (25, 4) xyzw frames, ``s`` an optional (25,) stretch along each bone, 1 = rigid, as
+    :func:`bodycast.bone_frames.skin_matrices`) -> (25, 4, 4) float64."""
+    Rb = quat_to_mat(bone_rotations(rest_joints_m))
+    Rp = quat_to_mat(np.asarray(rot_xyzw, np.float64))
+    s = np.ones(len(Rb)) if stretch is None else np.asarray(stretch, np.float64)
+    S = np.zeros((len(Rb), 3, 3))
+    S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = 1.0, s, 1.0
+    A = Rp @ S @ np.swapaxes(Rb, -1, -2)
+    M = np.zeros((len(Rb), 4, 4))
+    M[:, :3, :3] = A
+    M[:, :3, 3] = np.asarray(joints_m, np.float64) - np.einsum("jab,jb->ja", A, np.asarray(rest_joints_m, np.float64))
+    M[:, 3, 3] = 1.0
+    return M
+
+
+def posed_surface(t: Template, w: np.ndarray, stretch: np.ndarray, joints_m: np.ndarray, rot_xyzw: np.ndarray,
+                  displacement_m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The fitted body, the one way sender and receiver both compute it: shape ``w (K,)``, bone
+    ``stretch (25,)``, bind skeleton ((25, 3) metres, (25, 4) xyzw), optional (13380,) offsets
+    along the posed normals (metres) -> ((13380, 3) float64 vertices, (13380, 3) unit normals),
+    camera space of the skeleton."""
+    full = t.blend(w)
+    M = pose_matrices(t.joint_matrix @ full, joints_m, rot_xyzw, stretch)
+    V = lbs(full[:N_BODY], t.skin_joints.astype(np.int64), t.skin_weights, M).astype(np.float64)
+    N = vertex_normals(V, t.faces)
+    if displacement_m is not None:
+        V = V + np.asarray(displacement_m, np.float64)[:, None] * N
+        N = vertex_normals(V, t.faces)
+    return V, N
+
+
+def template_id(t: Template) -> str:
+    """A short name of this template's data (base mesh, basis), so a receiver holding other data
+    refuses a model made with this one."""
+    import hashlib
+    h = hashlib.sha1(np.ascontiguousarray(t.base_m, "<f8").tobytes())
+    h.update("|".join(t.names).encode())
+    h.update(np.ascontiguousarray(t.deltas_m[:, ::97], "<f4").tobytes())
+    return f"mh-hm08/{len(t.names)}/{h.hexdigest()[:12]}"
 
 
 class TemplateMissing(PersonMissing):

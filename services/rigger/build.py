@@ -209,6 +209,6 @@ def _template_model(front: dict, back: dict | None, T: np.ndarray | None, p: Par
                       vertices_m=tb.vertices_m, faces=tb.faces, uv=tb.uv, texture_jpeg=tb.texture_jpeg,
                       joints_m=joints_m, bind_rotation_xyzw=bind_q, skin_joints=tb.skin_joints,
                       skin_weights=tb.skin_weights, normals=tb.normals, build_s=build_s, icp_rmse_m=icp,
-                      boundary_length_m=0.0, silhouette_rmse_m=sil)
+                      boundary_length_m=0.0, silhouette_rmse_m=sil, template=tb.template)
     rep.vertices, rep.faces = len(model.vertices_m), len(model.faces)
     return model, rep

@@ -49,6 +49,12 @@ def params_from(cfg) -> Params:
 def run(args) -> int:
     cfg = load(SETTINGS, args)
     params = params_from(cfg)
+    if params.method == "template":  # read the template once, not on the first capture's clock
+        from bodycast import template_body
+        try:
+            template_body.load()
+        except template_body.TemplateMissing as e:  # every capture will be refused with this reason
+            logging.getLogger("rigger").error(str(e))
     stats = {"models": 0, "failed": 0, "last_build_s": None, "last_scan_id": None, "last_error": None}
     log = logging.getLogger("rigger")  # the Runtime's logger
     # newest capture wins; every finished build is published (a newer capture then replaces it)

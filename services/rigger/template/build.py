@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bodycast.mesh import vertex_normals
+from bodycast import template_body, template_codec
 from bodycast.template_body import Template
 
 from .. import rigid, surface, view_mesh
@@ -41,8 +41,7 @@ class TemplateBody:
     skin_joints: np.ndarray  # (M, 4) uint8
     skin_weights: np.ndarray  # (M, 4) float32
     texture_jpeg: bytes
-    shape_weights: np.ndarray  # (K,) float64
-    displacement_m: np.ndarray  # (13380,) float32 offsets along the posed normals
+    template: dict  # BodyModel.template: id, shape_weights (K,), bone_stretch (25,), displacement_m (13380,)
     fit_rmse_m: float  # RMS distance of the observed points to the final surface
     seen_fraction: float
     inferred_fraction: float
@@ -75,8 +74,11 @@ def build_template_body(t: Template, front: dict, back: dict | None, T: np.ndarr
     t0 = time.perf_counter()
     limb = np.isin(t.skin_joints[:, 0], _LIMB_INFLUENCES)
     d, _ = displace.displacement(f.vertices_m, f.normals, t.faces, P, Pn, limb=limb)
-    V = f.vertices_m + d[:, None] * f.normals
-    N = vertex_normals(V, t.faces)
+    # the body as a receiver of the compact wire form rebuilds it (float32 numbers, offsets in
+    # the wire's steps): sender and receiver then hold the same surface
+    w32, s32 = f.weights.astype(np.float32), f.stretch.astype(np.float32)
+    d = template_codec.quantize_displacement(d)
+    V, N = template_body.posed_surface(t, w32, s32, joints_m, bind_xyzw, d)
     rms = surface.rms_distance(P[inner], V, t.faces)
     tm["displace"] = round(time.perf_counter() - t0, 4)
     t0 = time.perf_counter()
@@ -88,6 +90,8 @@ def build_template_body(t: Template, front: dict, back: dict | None, T: np.ndarr
     return TemplateBody(vertices_m=V[src].astype(np.float32), faces=t.uv_faces.astype(np.int32),
                         uv=t.uv.astype(np.float32), normals=N[src].astype(np.float32),
                         skin_joints=t.skin_joints[src].astype(np.uint8), skin_weights=t.skin_weights[src],
-                        texture_jpeg=bk.texture_jpeg, shape_weights=f.weights, displacement_m=d.astype(np.float32),
+                        texture_jpeg=bk.texture_jpeg,
+                        template={"id": template_body.template_id(t), "shape_weights": w32, "bone_stretch": s32,
+                                  "displacement_m": d},
                         fit_rmse_m=rms, seen_fraction=bk.seen_fraction, inferred_fraction=bk.inferred_fraction,
                         timings_s=tm)

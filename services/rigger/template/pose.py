@@ -9,7 +9,9 @@ function). Bone ``j``'s transform takes a rest point ``x`` to::
 (``J``/``Rb`` rest joint and frame, ``c``/``Rp`` the capture's, ``s_j`` a stretch along the bone:
 rigs place their joints differently, so a person's bones need not have the template's lengths;
 ``s = 1`` is :func:`bodycast.bone_frames.skin_matrices`' rigid transform). Every joint lands
-exactly on the capture's joint, every bone turns onto the capture's bone direction.
+exactly on the capture's joint, every bone turns onto the capture's bone direction. The
+transform itself lives in the floor (:func:`bodycast.template_body.pose_matrices`): a receiver
+rebuilds the body from the compact wire form with it.
 """
 from __future__ import annotations
 
@@ -18,27 +20,14 @@ import numpy as np
 from bodycast.bone_frames import bone_rotations
 from bodycast.rotations import quat_to_mat
 from bodycast.skinning import lbs
+from bodycast.template_body import pose_matrices
+
+__all__ = ["frames", "pose_matrices", "posed"]
 
 
 def frames(rest_joints_m: np.ndarray, rot_xyzw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """-> ((25, 3, 3) rest bone frames, (25, 3, 3) target bone frames), columns X, Y, Z."""
     return quat_to_mat(bone_rotations(rest_joints_m)), quat_to_mat(np.asarray(rot_xyzw, np.float64))
-
-
-def pose_matrices(rest_joints_m: np.ndarray, joints_m: np.ndarray, rot_xyzw: np.ndarray,
-                  stretch: np.ndarray | None = None) -> np.ndarray:
-    """(25, 3) rest joints (template frame), (25, 3) target joints and (25, 4) their bone frames
-    (camera space), optional (25,) stretch along each bone -> (25, 4, 4) float64 transforms."""
-    Rb, Rp = frames(rest_joints_m, rot_xyzw)
-    s = np.ones(len(Rb)) if stretch is None else np.asarray(stretch, np.float64)
-    S = np.zeros((len(Rb), 3, 3))
-    S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = 1.0, s, 1.0
-    A = Rp @ S @ np.swapaxes(Rb, -1, -2)
-    M = np.zeros((len(Rb), 4, 4))
-    M[:, :3, :3] = A
-    M[:, :3, 3] = np.asarray(joints_m, np.float64) - np.einsum("jab,jb->ja", A, np.asarray(rest_joints_m, np.float64))
-    M[:, 3, 3] = 1.0
-    return M
 
 
 def posed(rest_m: np.ndarray, skin_joints: np.ndarray, skin_weights: np.ndarray, M: np.ndarray) -> np.ndarray:
