@@ -10,7 +10,7 @@ few numbers that rebuild it there, plus its texture. Payload (version 1): one ms
                       without the data says so (``no_template``)
     "w"         bin   (K,) float32 LE shape weights (K from the template id)
     "stretch"   bin   (25,) float32 LE stretch along each bone
-    "disp"      bin   zlib of (13380,) int8 offsets along the posed normals, in steps of
+    "disp"      bin   zlib of (13380,) int16 LE offsets along the posed normals, in steps of
                       ``"disp_step_m"`` (float; 0.5 mm: |error| <= 0.25 mm; the rigger rounds
                       to the same steps before it builds the model, so sender and receiver
                       hold the same surface)
@@ -41,8 +41,8 @@ DEFAULT_MAX_BYTES = 1_000_000
 
 
 def quantize_displacement(d: np.ndarray, step_m: float = DISP_STEP_M) -> np.ndarray:
-    """(n,) metres -> the same offsets rounded to the wire's steps (clipped to int8), float32."""
-    return (np.clip(np.round(np.asarray(d, np.float64) / step_m), -127, 127) * step_m).astype(np.float32)
+    """(n,) metres -> the same offsets rounded to the wire's steps (int16 range), float32."""
+    return (np.clip(np.round(np.asarray(d, np.float64) / step_m), -32767, 32767) * step_m).astype(np.float32)
 
 
 def can_encode(model: BodyModel) -> bool:
@@ -57,7 +57,7 @@ def encode(model: BodyModel, quality: int = 85, max_bytes: int = DEFAULT_MAX_BYT
     if not can_encode(model):
         raise ValueError("not a template model (no template fields)")
     t = model.template
-    q = np.clip(np.round(np.asarray(t["displacement_m"], np.float64) / DISP_STEP_M), -127, 127).astype(np.int8)
+    q = np.clip(np.round(np.asarray(t["displacement_m"], np.float64) / DISP_STEP_M), -32767, 32767).astype("<i2")
     meta = {k: float(getattr(model, k)) for k in ("build_s", "icp_rmse_m", "boundary_length_m")
             if getattr(model, k) is not None}
     base = {"v": VERSION, "template": str(t["id"]),
@@ -104,7 +104,7 @@ def decode(payload: bytes, scan_id: int = 0, template=None) -> BodyModel:
     try:
         w = np.frombuffer(d["w"], "<f4").astype(np.float64)
         s = np.frombuffer(d["stretch"], "<f4").astype(np.float64)
-        q = np.frombuffer(zlib.decompress(d["disp"]), np.int8)
+        q = np.frombuffer(zlib.decompress(d["disp"]), "<i2")
         joints = np.frombuffer(d["joints_m"], "<f4").reshape(25, 3).astype(np.float32)
         rot = np.frombuffer(d["bind_rot"], "<f4").reshape(25, 4).astype(np.float32)
         step = float(d["disp_step_m"])

@@ -28,8 +28,9 @@ from . import bake, displace, fit
 
 #: influences of the neck and head: the back of the head is hair, not the face seen through it
 _HEAD_INFLUENCES = (2, 3)
-#: influences of hands and feet (Wrist, Hand, Ankle; their displacement is bounded tighter)
-_LIMB_INFLUENCES = (6, 7, 10, 11, 14, 18)
+#: influences of the hands (Wrist, Hand: their displacement is bounded tighter; the sensor barely
+#: resolves fingers, and a finger's points would pull its neighbour)
+_LIMB_INFLUENCES = (6, 7, 10, 11)
 
 
 @dataclass
@@ -73,7 +74,9 @@ def build_template_body(t: Template, front: dict, back: dict | None, T: np.ndarr
     tm["fit"] = round(time.perf_counter() - t0, 4)
     t0 = time.perf_counter()
     limb = np.isin(t.skin_joints[:, 0], _LIMB_INFLUENCES)
-    d, _ = displace.displacement(f.vertices_m, f.normals, t.faces, P, Pn, limb=limb)
+    meshes = [(rigid.apply(Tv, v["mesh"]["vertices_m"]), v["mesh"]["faces"])
+              for v, Tv in ((front, np.eye(4)), (back, T)) if v is not None]
+    d, _ = displace.displacement(f.vertices_m, f.normals, t.faces, P, Pn, meshes, limb=limb)
     # the body as a receiver of the compact wire form rebuilds it (float32 numbers, offsets in
     # the wire's steps): sender and receiver then hold the same surface
     w32, s32 = f.weights.astype(np.float32), f.stretch.astype(np.float32)
