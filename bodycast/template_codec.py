@@ -16,7 +16,9 @@ few numbers that rebuild it there, plus its texture. Payload (version 1): one ms
                       hold the same surface)
     "joints_m"  bin   (25, 3) float32 LE bind joints, metres
     "bind_rot"  bin   (25, 4) float32 LE bind rotations xyzw
-    "tex"       bin   the texture JPEG (re-encoded at lower quality only if over ``max_bytes``)
+    "tex"       bin   the texture JPEG, as the rigger made it when the payload fits ``TARGET_BYTES``
+                      (64 KiB, the issue's budget), else re-encoded at quality 85, 75, ... (not
+                      under 50) until it does; then lower still only if over ``max_bytes``
     "meta"      map   optional floats build_s, icp_rmse_m, boundary_length_m
 
 The receiver rebuilds the body with :func:`bodycast.template_body.posed_surface` (the function
@@ -38,6 +40,7 @@ CODEC = "template-jpeg/1"
 VERSION = 1
 DISP_STEP_M = 0.0005
 DEFAULT_MAX_BYTES = 1_000_000
+TARGET_BYTES = 64 * 1024
 
 
 def quantize_displacement(d: np.ndarray, step_m: float = DISP_STEP_M) -> np.ndarray:
@@ -68,11 +71,13 @@ def encode(model: BodyModel, quality: int = 85, max_bytes: int = DEFAULT_MAX_BYT
             "bind_rot": np.ascontiguousarray(model.bind_rotation_xyzw, "<f4").tobytes(), "meta": meta}
     tex = bytes(model.texture_jpeg)
     payload = msgpack.packb({**base, "tex": tex}, use_bin_type=True)
-    img = None
-    while len(payload) > max_bytes and quality > 20:
+    img, q = None, min(int(quality), 85) + 10
+    while (len(payload) > TARGET_BYTES and q > 50) or (len(payload) > max_bytes and q > 20):
         img = cv2.imdecode(np.frombuffer(model.texture_jpeg, np.uint8), cv2.IMREAD_COLOR) if img is None else img
-        quality -= 15
-        tex = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])[1].tobytes()
+        if img is None:
+            raise ValueError("the model's texture does not decode")
+        q -= 10
+        tex = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, q])[1].tobytes()
         payload = msgpack.packb({**base, "tex": tex}, use_bin_type=True)
     if len(payload) > max_bytes:
         raise ValueError(f"template model needs {len(payload)} bytes (> {max_bytes})")

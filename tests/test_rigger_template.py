@@ -235,13 +235,14 @@ def test_a_person_not_from_makehuman_gets_a_closed_rigged_template_body(shared_d
     and the template method, animated at a receiver (``bench fidelity``, 2 motion frames). The
     template does build, closed and rigged, for a person it was not made from; how far it is from
     the truth is recorded, not flattered: CesiumMan's head is a 26 cm cylinder that no MakeHuman
-    shape nor a 4 cm displacement reaches (bind pose 25 mm mean, head 67 mm; skin: 5.8 mm), which
-    is why ``skin`` stays the default. The bounds below catch a regression, not a target."""
+    shape reaches, its feet sit higher and shorter (bind pose 17 mm mean, head 30 mm; skin:
+    5.8 mm), which is why ``skin`` stays the default. The bounds below catch a regression, not a
+    target."""
     from benchmarks.fidelity import measure, public
     person = shared_data("gltf/CesiumMan.glb")
     r = public(measure(person=str(person), method="template", frames=2, samples=3000))
     print(f"\nCesiumMan, template: bind {r['bind_pose']}, motion mean {r['mean_surface_error_mm']} mm, "
           f"IoU {r['silhouette_iou']}, net.scan {r['net_scan_bytes']} B")
     assert r["method"] == "template" and r["rigger"]["vertices"] > 10000
-    assert r["bind_pose"]["mean_mm"] < 40 and r["silhouette_iou"] > 0.55
+    assert r["bind_pose"]["mean_mm"] < 25 and r["silhouette_iou"] > 0.6
     assert r["net_scan_bytes"] < 64 * 1024  # the compact wire form, whoever the person is

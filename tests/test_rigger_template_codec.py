@@ -95,6 +95,19 @@ def test_receiver_without_the_template_says_so(wire, tmp_path, monkeypatch):
         template_body._load_cached.cache_clear()
 
 
+def test_a_bigger_texture_is_reencoded_to_fit_64_kib(built):
+    import cv2
+    m = BodyModel.from_msg(built.to_msg())
+    rng = np.random.default_rng(0)  # noise: a texture JPEG cannot squeeze at quality 95
+    m.texture_jpeg = cv2.imencode(".jpg", rng.integers(0, 255, (512, 512, 3), np.uint8),
+                                  [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
+    assert len(m.texture_jpeg) > 100_000
+    name, payload = scancodec.encode(m)
+    got = scancodec.decode(name, payload)
+    assert len(payload) < len(m.texture_jpeg) and got.texture_jpeg != m.texture_jpeg
+    assert cv2.imdecode(np.frombuffer(got.texture_jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (512, 512, 3)
+
+
 def test_other_models_keep_the_draco_codec(built):
     other = BodyModel.from_msg(built.to_msg())
     other.template = None
