@@ -62,7 +62,7 @@ def capture_views(src) -> tuple[dict, object]:
 def add_arguments(p: argparse.ArgumentParser):
     add_json_flag(p)
     p.add_argument("--repeat", type=positive_int, default=3, help="builds to time")
-    p.add_argument("--method", default="skin", choices=("skin", "cages"))
+    p.add_argument("--method", default="skin", choices=("skin", "cages", "template"))
     p.add_argument("--imperfections", action="store_true", help="sensor noise, flying pixels, joint jitter on")
     p.add_argument("--poisson-depth", type=positive_int, default=8, help="screened Poisson reconstruction depth")
 
