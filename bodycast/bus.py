@@ -21,6 +21,9 @@ Frames of every message: ``[topic, transport, body, *buffers]`` where ``transpor
 * Sequence gaps are counted per topic from ``tseq`` (a lower ``tseq`` = publisher restart).
 * ``latest_only`` subscriptions drain the socket on each poll and keep only the newest message
   (older ones counted as ``superseded``), for consumers slower than the topic's rate.
+* A subscription with ZMTP heartbeats (:func:`link_hook`) gets a receive queue of
+  ``HEARTBEAT_PIPE_BYTES`` (:func:`heartbeat_hwm`): heartbeats over a full pipe drop a healthy
+  connection and can abort libzmq 4.3.5 (libzmq#3937).
 * Invalid input is dropped with a counted, rate-limited logged reason (:mod:`bodycast.drops`).
 * A frame over ``ZMQ_MAXMSGSIZE`` makes libzmq close that connection for good (a protocol error
   is never retried). Each SUB socket has a monitor: a disconnect not followed by libzmq's own
@@ -76,6 +79,25 @@ def default_hwm(topic: registry.Topic) -> int:
     if topic.max_bytes >= 1_000_000 and not topic.latched:
         return 4
     return max(16, int(topic.rate_hz * 3))
+
+
+#: Receive queue of a subscription with ZMTP heartbeats (:func:`link_hook`), bytes of frames at the
+#: topic's ``max_bytes``, per connection (two_paths: two). See :func:`heartbeat_hwm`.
+HEARTBEAT_PIPE_BYTES = 32 * 1024 * 1024
+
+
+def heartbeat_hwm(topic: registry.Topic, hwm: int) -> int:
+    """RCVHWM (messages) for a SUB socket with heartbeats that would otherwise have ``hwm``.
+
+    A full receive pipe and heartbeats must not meet: libzmq stops reading the connection while
+    the pipe is full, so it cannot see the peer's PONGs, the heartbeat timeout drops the healthy
+    connection, and the reconnect can abort the process (``Assertion failed: _input_stopped``,
+    libzmq#3937, unfixed in 4.3.5). So the pipe holds ``HEARTBEAT_PIPE_BYTES // max_bytes``
+    messages: net.skeleton 4194, 140 s of a stalled reader at 30 Hz; memory a connection: at most
+    32 MiB of frames plus libzmq's ~2 KB a message, ~8 MB measured (RSS) with real 168-byte frames.
+    A reader that stalls longer (or a burst past the queue) still meets the bug;
+    topics whose frames are large get no more than they had (net.scan 16, scan.view 2)."""
+    return max(hwm, HEARTBEAT_PIPE_BYTES // max(1, topic.max_bytes))
 
 
 class Publisher:
@@ -165,6 +187,8 @@ class Subscription:
         self.sock.setsockopt(zmq.LINGER, 0)
         if bus.hook:
             bus.hook(self.sock, "sub")
+        if self.sock.getsockopt(zmq.HEARTBEAT_IVL) > 0:  # a hook asked for heartbeats (link_hook)
+            self.sock.setsockopt(zmq.RCVHWM, heartbeat_hwm(self.topic, self.sock.getsockopt(zmq.RCVHWM)))
         # watch: the empty prefix (this endpoint carries one topic), which the publisher's Latch
         # counts as a watcher, not a consumer
         self.watch = watch
@@ -370,7 +394,9 @@ def link_hook(inner=None, reconnect_ms: int = 1000):
     ``reconnect_ms`` is dropped), connection attempts given up after half that and retried every
     100 ms without back-off, so after a cut the connection is back within about half of
     ``reconnect_ms`` of the link (TCP's own retransmission back-off would take seconds). Then
-    ``inner``."""
+    ``inner``. The subscription then gets a long receive queue (:func:`heartbeat_hwm`), so a
+    receiver that stops reading for a while (minutes for net.skeleton) does not fill it and the
+    heartbeat never drops a healthy connection (libzmq cannot see PONGs behind a full pipe)."""
     def hook(sock, kind):
         if kind == "sub":
             sock.setsockopt(zmq.HEARTBEAT_IVL, max(1, reconnect_ms // 3))
