@@ -4,7 +4,8 @@ window or offscreen (EGL / llvmpipe, no display needed).
 Speed (llvmpipe is a CPU rasteriser): no multisampling (pyvista's default MSAA x8 costs ~10x),
 no shadows, one light, an unlit room with baked soft light, back faces of the closed body
 culled, the person's points and normals written straight into the VTK arrays (no new meshes
-per frame), texts re-set only when they change.
+per frame), texts re-set only when they change, and the static room drawn once and copied under
+each frame while the camera stays put (:mod:`services.viewer.room_cache`).
 """
 from __future__ import annotations
 
@@ -119,7 +120,9 @@ class Renderer:
     mesh left, the animated model right) sharing one camera."""
 
     def __init__(self, size=(1280, 720), off_screen=True, compare=False, room: Room | None = None,
-                 hud=True, background=BACKGROUND):
+                 hud=True, background=BACKGROUND, cache_room: bool = True):
+        """``cache_room``: draw the room once per camera position (:mod:`.room_cache`; not in
+        compare mode, whose two views share the window)."""
         pv = _pv()
         self.size = tuple(int(s) for s in size)
         self.compare = compare
@@ -139,6 +142,10 @@ class Renderer:
             pl.link_views()
         self.room = None
         self._room_actors = []
+        self.room_cache = None
+        if cache_room and not compare:
+            from .room_cache import RoomCache
+            self.room_cache = RoomCache(pl.renderer, pl.render_window, lambda: self._room_actors)
         if room is not None:
             self.set_room(room)
         self.hud_visible = hud
@@ -171,6 +178,8 @@ class Renderer:
     def set_room(self, room: Room) -> None:
         """Floor and walls, unlit (CPU fill rate): their soft light is baked into vertex colours."""
         self.room = room
+        if self.room_cache is not None:
+            self.room_cache.room_changed()
         for a in self._room_actors:
             self.plotter.remove_actor(a, render=False)
         self._room_actors = []
@@ -243,11 +252,15 @@ class Renderer:
         cam.SetWindowCenter(2 * ((W - 1) / 2 - intr.cx_px) / W * -1, 2 * (intr.cy_px - (H - 1) / 2) / H)
         self.plotter.renderer.ResetCameraClippingRange()
 
-    def render(self) -> None:
+    def render(self) -> str:
+        """Draw a frame: 'cached' (the person over the room drawn earlier) or 'full'."""
+        if self.room_cache is not None:
+            return self.room_cache.render()
         for view in self.views:
             self.plotter.subplot(*view)
             self.plotter.renderer.ResetCameraClippingRange()
         self.plotter.render_window.Render()  # pyvista's render() is a no-op before show()
+        return "full"
 
     def image(self, mirror: bool = False) -> np.ndarray:
         """(H, W, 3) uint8 RGB of the last render, top row first (mirror: flip left-right, as the
