@@ -63,9 +63,8 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         pscan, pskel = tx.publisher("net.scan"), tx.publisher("net.skeleton", two_paths=True)
         rx.subscribe("net.scan")
         rx.subscribe("net.skeleton", two_paths=True)
-        viewer = Viewer(None, jitter_ms=20)
         asked = []
-        viewer.request_keyframe = lambda: asked.append(time.monotonic())
+        viewer = Viewer(None, jitter_ms=20, request_keyframe=lambda: asked.append(time.monotonic()))
         wait_subscribers(tx, pscan)
         wait_subscribers(tx, pskel, 2)  # both TCP paths
         assert viewer.state.state(time.monotonic()) == WAITING_MODEL
@@ -102,7 +101,7 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         assert 5 <= viewer.hud.lost <= 40 - viewer.state.frames_applied
         # the shown frame is the last one sent (decoded within the codec's 1.73 mm)
         last = viewer.state.frame
-        assert np.abs(last["position_m"] - sent[-1]["position_m"]).max() < 2e-3
+        assert np.abs(last.position_m - sent[-1]["position_m"]).max() < 2e-3
         assert viewer.hud.kbit_s(now) >= 0 and viewer.hud.latency_ms() is not None
         parts = viewer.hud.parts_ms()  # measured: the bus read -> out of the buffer (no renderer here)
         assert parts["network"] is not None and parts["buffer"] is not None and parts["render"] is None
@@ -120,7 +119,7 @@ def test_net_scan_and_skeleton_over_the_bus(model, frames):
         assert 0 <= viewer.jitter.status()["delay_ms"] <= 20.0  # within the ceiling (jitter_ms)
         # posed vertices follow the frame: same as skinning the decoded frame directly
         v, _ = viewer.posed(4, last)
-        ref, _ = Skinner(viewer.state.model).pose(last["position_m"], last["orientation_xyzw"], True)
+        ref, _ = Skinner(viewer.state.model).pose(last.position_m, last.orientation_xyzw, True)
         assert np.abs(v - ref).max() < 1e-6
         _pump(rx, viewer, 0.7)
         assert viewer.state.state(time.monotonic()) == PAUSED

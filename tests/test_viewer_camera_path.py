@@ -104,8 +104,7 @@ def test_viewer_moves_the_camera_on_the_path_clock():
     try:
         v = Viewer(r, camera=for_video("orbit", 10.0))
         v.handle(_msg("scan.body", model.to_msg()), 0.0)
-        v.camera_t = v.camera_path.time_of_angle(math.pi)  # the record loop sets the video's time
-        v.step(0.1)
+        v.step(0.1, camera_t=v.camera_path.time_of_angle(math.pi))  # the video loop gives the video's time
         assert _same_angle(_azimuth(v.nav), 0.0)  # behind the person
         st = v.view_status()
         assert st["camera_mode"] == "orbit" and st["representation"] == ["surface"]

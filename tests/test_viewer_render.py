@@ -62,8 +62,8 @@ def test_screenshot_of_a_known_pose_matches_the_sensor_mask(synthetic, model):
     for k, f in frames.items():
         viewer.handle(_msg("sensor.bodies", {"bodies": f.bodies}, f.stamp_ns + 1, k), 1.0 + k)
         viewer.step(1.0 + k)  # applies the frame, skins, renders
-        assert viewer.state.frame["seq"] == k
-        _silhouette(viewer._shown[model.scan_id])
+        assert viewer.state.frame.seq == k
+        _silhouette(viewer.scene.people[model.scan_id])
         r.set_intrinsics_camera(cal.depth)
         r.render()
         mask = r.image(mirror=True).max(2) > 128
@@ -132,11 +132,11 @@ def test_new_scan_cross_fades_in_the_scene(model, tmp_path):
     for t in (1.0, 1.25, 1.5, 1.75, 2.1):
         viewer.step(t)
         frames.append(r.image())
-        shown = viewer._shown
+        shown = viewer.scene.people
         if t < 2.0:
             a_old, a_new = shown[model.scan_id]._opacity, shown[m2.scan_id]._opacity
             assert a_old + a_new == pytest.approx(1.0)
-    assert list(viewer._shown) == [m2.scan_id]  # the old model is gone after the fade
+    assert list(viewer.scene.people) == [m2.scan_id]  # the old model is gone after the fade
     assert np.abs(frames[0].astype(int) - frames[-1]).max() > 50
     for name in ("swap.mp4", "swap.gif"):  # the headless writers take these frames
         with VideoWriter(tmp_path / name, 10, (320, 180)) as w:
@@ -166,11 +166,13 @@ def test_headless_frames_render_each_pose_once_and_log_it(synthetic, model, tmp_
     times of its parts, in order; a step with nothing new renders nothing."""
     import json
 
+    from services.viewer.jitter import JitterBuffer
     from services.viewer.loops import FrameLog
     src, frames = synthetic
     r = Renderer((160, 90))
-    viewer = Viewer(r, jitter_ms=0)
-    log = FrameLog(str(tmp_path / "frames.jsonl"), viewer)
+    jitter = JitterBuffer(0.0)
+    log = FrameLog(str(tmp_path / "frames.jsonl"), jitter)
+    viewer = Viewer(r, jitter=jitter, on_shown=log.write)
     renders = []
     render = r.render
     r.render = lambda: (renders.append(1), render())

@@ -63,15 +63,24 @@ class Skinner:
         self._Rb_T = np.swapaxes(quat_to_mat(self.bind_rot), -1, -2)
 
     # -- matrices
-    def matrices(self, position_m, orientation_xyzw=None, has_orientation=False) -> np.ndarray:
-        """Skeleton frame -> (25, 4, 4) float64 skinning transforms (bodycast.bone_frames contract)."""
-        R = bone_frames.bone_matrices(position_m, orientation_xyzw, has_orientation, rest=self.bind_rot)
+    def bones(self, position_m, orientation_xyzw=None, has_orientation=False) -> np.ndarray:
+        """Skeleton frame -> (25, 3, 3) float64 bone rotations, camera space, with this model's bind
+        rotations as the rest (bodycast.bone_frames contract; the web page's pose is made from these)."""
+        return bone_frames.bone_matrices(position_m, orientation_xyzw, has_orientation, rest=self.bind_rot)
+
+    def matrices_from(self, R: np.ndarray, position_m) -> np.ndarray:
+        """(25, 3, 3) bone rotations (:meth:`bones`) + (25, 3) joint positions, metres ->
+        (25, 4, 4) float64 skinning transforms (bind pose -> this pose)."""
         Rrel = R @ self._Rb_T
         M = np.zeros((N_JOINTS, 4, 4))
         M[:, :3, :3] = Rrel
         M[:, :3, 3] = np.asarray(position_m, np.float64) - np.einsum("jab,jb->ja", Rrel, self.bind_joints)
         M[:, 3, 3] = 1
         return M
+
+    def matrices(self, position_m, orientation_xyzw=None, has_orientation=False) -> np.ndarray:
+        """Skeleton frame -> (25, 4, 4) float64 skinning transforms (bodycast.bone_frames contract)."""
+        return self.matrices_from(self.bones(position_m, orientation_xyzw, has_orientation), position_m)
 
     # -- skinning
     def skin(self, M: np.ndarray, method: str | None = None, out: np.ndarray | None = None,

@@ -32,13 +32,19 @@ that were never shown (the renderer is slower than the stream) are ``skipped``. 
 arrives after a newer one was applied, or with a stamp already applied, is dropped as ``late``
 (never queued; its arrival still counts towards the jitter). A stamp more than ``restart_s``
 behind the last applied one means the source restarted (new session, replay loop): the buffer
-resets instead of dropping everything. ``ceiling_ms=0`` applies frames as soon as they arrive
-(still in order, late ones dropped); ``floor_ms == ceiling_ms`` is a fixed delay.
+resets instead of dropping everything. Both are :func:`bodycast.freshness.judge` on the stamp
+alone (seq = stamp, ``window`` = ``restart_s``): ``REPEAT`` is late; further back is a new
+stream. ``ceiling_ms=0`` applies frames as soon as they arrive (still in order, late ones
+dropped); ``floor_ms == ceiling_ms`` is a fixed delay. ``max_frames`` bounds the frames waiting
+(the oldest go, as ``overflow``; None: no bound, for a video that renders slower than real time
+and plays every frame at its instant).
 """
 from __future__ import annotations
 
 import math
 from collections import Counter, deque
+
+from bodycast import freshness
 
 MS = 1_000_000  # ns
 
@@ -51,7 +57,7 @@ class JitterBuffer:
 
     def __init__(self, ceiling_ms: float = 50.0, floor_ms: float = 0.0, percentile: float = 95.0,
                  margin_ms: float = 2.0, window_s: float = 2.0, shrink: float = 0.05, restart_s: float = 1.0,
-                 max_frames: int = 64, exact_ms: float = 2.0):
+                 max_frames: int | None = 64, exact_ms: float = 2.0):
         if not 0 <= floor_ms <= ceiling_ms:
             raise ValueError(f"jitter buffer: need 0 <= floor ({floor_ms} ms) <= ceiling ({ceiling_ms} ms)")
         if not 0 < percentile <= 100:
@@ -127,14 +133,14 @@ class JitterBuffer:
         as late."""
         stamp_ns, arrival_ns = int(stamp_ns), int(arrival_ns)
         exact = waited_ns <= self.exact_ns
-        if self.last_stamp is not None and stamp_ns <= self.last_stamp:
-            if stamp_ns < self.last_stamp - self.restart_ns:
-                self.dropped["restart"] += len(self._q)
-                self.reset()
-            else:
-                self.dropped["late"] += 1
-                self._observe(stamp_ns, arrival_ns, exact)
-                return False
+        verdict = freshness.judge(stamp_ns, stamp_ns, self.last_stamp, self.last_stamp, window=self.restart_ns)
+        if verdict.kind == freshness.REPEAT:  # stamped no later than the frame shown, within restart_s
+            self.dropped["late"] += 1
+            self._observe(stamp_ns, arrival_ns, exact)
+            return False
+        if self.last_stamp is not None and stamp_ns < self.last_stamp:  # further back: the source restarted
+            self.dropped["restart"] += len(self._q)
+            self.reset()
         if self._q and stamp_ns <= self._q[-1][0]:
             # out of order among waiting frames: insert in place (unless a duplicate)
             if any(s == stamp_ns for s, _ in self._q):
@@ -143,7 +149,7 @@ class JitterBuffer:
             self._q = deque(sorted([*self._q, (stamp_ns, frame)], key=lambda t: t[0]))
         else:
             self._q.append((stamp_ns, frame))
-        while len(self._q) > self.max_frames:
+        while self.max_frames is not None and len(self._q) > self.max_frames:
             self._q.popleft()
             self.dropped["overflow"] += 1
         self._observe(stamp_ns, arrival_ns, exact)

@@ -1,10 +1,9 @@
-"""The viewer's loops: headless screenshot, headless video, headless frames (``--frame-log``),
-interactive window, web page only (``main.py`` picks one). Each pumps the bus into
+"""The viewer's loops: headless screenshot, headless video (:func:`video`), headless frames
+(``--frame-log``), interactive window, web page only (``main.py`` picks one). Each pumps the bus into
 :class:`~services.viewer.app.Viewer` and steps it; times are ``time.monotonic()`` seconds.
 """
 from __future__ import annotations
 
-import math
 import time
 
 
@@ -47,40 +46,52 @@ def screenshot(rt, viewer, cfg) -> int:
     return 0
 
 
-def record(rt, viewer, cfg, size) -> int:
-    """``cfg.duration`` s of video at ``cfg.video_fps`` to ``cfg.output``; a slow render repeats its
-    frame so the video keeps real time. ``size`` (width, height) px."""
+def video(rt, viewer, cfg, size) -> int:
+    """``cfg.duration`` s of video at ``cfg.video_fps`` to ``cfg.output``, on the video's own clock:
+    frame k shows what a viewer with CPU to spare shows at ``t0 + k / video_fps`` (monotonic s;
+    ``t0``: when the body went live), the pose the jitter buffer has due then (the buffer keeps
+    every frame until its instant: ``main.py`` makes it unbounded for a video), however long this
+    machine takes to render it. Ahead of real time the loop waits for that instant, so the frames
+    due by then have come; behind it, they are already waiting. A slower machine only takes
+    longer (the console says how much); the video never repeats a frame for want of time.
+    ``size`` (width, height) px."""
     import sys
 
     from .video import VideoWriter
     n_total = max(1, int(round(cfg.duration * cfg.video_fps)))
     wait_live(rt, viewer, cfg)
     writer = VideoWriter(cfg.output, cfg.video_fps, size)
-    t_start = time.monotonic()
-    written = 0
-    last_note = 0.0
+    t0 = time.monotonic()
+    last_note = t0
     try:
-        while rt.running and written < n_total:
-            now = time.monotonic()
-            next_t = t_start + written / cfg.video_fps
-            now = pump(rt, viewer, (next_t - now) * 1000)
-            if now < next_t:
+        while rt.running and writer.frames < n_total:
+            k = writer.frames
+            t_k = t0 + k / cfg.video_fps
+            now = pump(rt, viewer, max(0.0, (t_k - time.monotonic()) * 1000))
+            if now < t_k:
                 continue
-            viewer.camera_t = written / cfg.video_fps  # the camera path runs on the video's clock
-            viewer.step(now)
-            img = viewer.renderer.image()
-            due = min(n_total, int(math.floor((time.monotonic() - t_start) * cfg.video_fps)) + 1)
-            for _ in range(max(1, due - written)):  # a slow frame repeats, the video keeps real time
-                writer.write(img)
-                written += 1
+            viewer.step(t_k, camera_t=k / cfg.video_fps)  # the pose due at t_k, the camera path on the video's clock
+            writer.write(viewer.renderer.image())
             if now - last_note > 2.0:
                 last_note = now
-                print(f"\rviewer: {written}/{n_total} frames, {viewer.state.state(now)}", end="", file=sys.stderr)
+                print(f"\rviewer: {writer.frames}/{n_total} frames, {_pace(writer.frames, cfg.video_fps, now - t0)}",
+                      end="", file=sys.stderr)
     finally:
         writer.close()
+    spent = time.monotonic() - t0
     print(file=sys.stderr)
-    rt.log.info("viewer: wrote %s: %d frames at %.0f fps", cfg.output, written, cfg.video_fps)
+    first = viewer.first_pose_after_model_s()
+    rt.log.info("viewer: wrote %s: %d frames at %.0f fps; rendered at %.1f fps (%s); first pose %s after the model",
+                cfg.output, writer.frames, cfg.video_fps, writer.frames / spent if spent > 0 else 0.0,
+                _pace(writer.frames, cfg.video_fps, spent), "-" if first is None else f"{first:.2f} s")
     return 0
+
+
+def _pace(frames: int, fps: float, spent_s: float) -> str:
+    """'rendering 2.3x slower than real time' (or 'in real time') for ``frames`` video frames at
+    ``fps`` rendered in ``spent_s`` seconds."""
+    ratio = spent_s * fps / frames if frames else 0.0
+    return f"rendering {ratio:.1f}x slower than real time" if ratio > 1.05 else "rendering in real time"
 
 
 def interactive(rt, viewer, cfg) -> int:
@@ -143,21 +154,21 @@ class FrameLog:
     ``arrival_s`` / ``applied_s`` / ``shown_s`` (read, out of the jitter buffer, render returned;
     monotonic s), ``shown_wall_ns`` (render returned, wall clock), ``delay_ms`` (the buffer's
     playout delay it was due by), ``scan_id``, and the buffer's ``jitter_ms`` estimate and
-    ``unsure`` count then. Flushed twice a second and on close."""
+    ``unsure`` count then (``jitter``: the viewer's JitterBuffer). Flushed twice a second and on
+    close. :meth:`write` is the viewer's ``on_shown``."""
 
-    def __init__(self, path: str, viewer):
+    def __init__(self, path: str, jitter):
         self.f = open(path, "w")
-        self.viewer = viewer
+        self.jitter = jitter
         self._flushed = time.monotonic()
-        viewer.on_shown = self.write
 
-    def write(self, frame: dict, shown_s: float, shown_wall_ns: int) -> None:
+    def write(self, frame, shown_s: float, shown_wall_ns: int, scan_id: int | None) -> None:
+        """``frame``: the :class:`~services.viewer.frame.SkeletonFrame` shown."""
         import json
-        jb = self.viewer.jitter
-        rec = {"seq": int(frame.get("seq", -1)), "stamp_ns": int(frame["stamp_ns"]),
-               "recv_wall_ns": frame.get("recv_wall_ns"), "arrival_s": frame.get("arrival_s"),
-               "applied_s": frame.get("applied_s"), "shown_s": shown_s, "shown_wall_ns": shown_wall_ns,
-               "delay_ms": frame.get("buffer_delay_ms"), "scan_id": self.viewer.state.scan_id,
+        jb = self.jitter
+        rec = {"seq": int(frame.seq), "stamp_ns": int(frame.stamp_ns), "recv_wall_ns": frame.recv_wall_ns,
+               "arrival_s": frame.arrival_s, "applied_s": frame.applied_s, "shown_s": shown_s,
+               "shown_wall_ns": shown_wall_ns, "delay_ms": frame.buffer_delay_ms, "scan_id": scan_id,
                "jitter_ms": round(jb.jitter_ns / 1e6, 3), "unsure": jb.unsure}
         self.f.write(json.dumps(rec) + "\n")
         if shown_s - self._flushed >= 0.5:

@@ -1,7 +1,8 @@
 """bodycast viewer: entry point (reads config, wires the bus, loops). Work lives in sibling modules:
-loops.py (screenshot, video, window, web page only), app.py (message handling and one display
-step), states.py, jitter.py, animate.py (skinning), room.py, render.py, hud.py, controls.py,
-video.py, web/ (the WebXR page: --web PORT)."""
+loops.py (screenshot, video, window, web page only), app.py (one display step), intake.py
+(messages in), scene.py (what is drawn), frame.py (the skeleton frame), states.py, jitter.py,
+animate.py (skinning), room.py, render.py, room_cache.py, hud.py, controls.py, video.py, web/
+(the WebXR page: --web PORT)."""
 from __future__ import annotations
 
 import time
@@ -48,23 +49,25 @@ def _run(cfg, web) -> int:
 
     single_thread_blas()  # tiny per-frame products: BLAS threads only cost (see animate.py)
     size = parse_size(cfg.size)
-    jitter = JitterBuffer(cfg.jitter_ms, cfg.jitter_floor_ms, cfg.jitter_percentile, cfg.jitter_margin_ms)
     headless = bool(cfg.output or cfg.screenshot or cfg.frame_log)
+    video = bool(cfg.output) and not cfg.screenshot  # (a screenshot wins when both are given)
+    # a video plays every frame at its own instant, however far behind real time it renders: no bound
+    jitter = JitterBuffer(cfg.jitter_ms, cfg.jitter_floor_ms, cfg.jitter_percentile, cfg.jitter_margin_ms,
+                          max_frames=None if video else 64)
     web_only = web is not None and not headless  # the page renders: no window, no offscreen renderer
     if web_only:
         renderer = None
     else:
         from .render import Renderer
         renderer = Renderer(size, off_screen=headless, compare=cfg.compare, hud=cfg.hud)
-    video = bool(cfg.output) and not cfg.screenshot  # (a screenshot wins when both are given)
     camera = camera_path.resolve(cfg.camera, headless_video=video)
-    viewer = Viewer(renderer, method=cfg.skinning, pause_after_s=cfg.pause_after_s, swap_s=cfg.swap_s, hud=cfg.hud,
-                    camera=camera_path.for_video(camera, cfg.duration) if video else camera_path.CameraPath(camera),
-                    jitter=jitter)
-    frame_log = loops.FrameLog(cfg.frame_log, viewer) if cfg.frame_log else None
+    frame_log = loops.FrameLog(cfg.frame_log, jitter) if cfg.frame_log else None
+    viewer = None
 
     def status():
         now = time.monotonic()
+        if viewer is None:
+            return {"state": "starting"}
         # the stream (state, stream_fps, stream_age_s) apart from the render loop (poses_per_s, render_fps)
         return {**viewer.state.health(now), "scan_id": viewer.state.scan_id, "render_fps": viewer.hud.fps(now),
                 "bad_messages": {f"{t}:{r}": n for (t, r), n in viewer.state.bad_counts.items()},
@@ -82,30 +85,30 @@ def _run(cfg, web) -> int:
     net = cfg.input == "net"
     rt = Runtime("viewer", cfg, hook=receiver_hook(link) if net else curve_hook, status=status)
     topics = NET_TOPICS if net else LOCAL_TOPICS
-    if net:
-        rt.bus.subscribe("net.scan")
-        rt.bus.subscribe("net.skeleton", two_paths=cfg.skeleton_two_paths)  # the bus drops 2nd copies
-        viewer.request_keyframe = lambda: request_keyframe(rt.bus.subs["net.skeleton"])
-    else:
-        for t in topics:
-            rt.bus.subscribe(t)
+    for t in topics:  # net.skeleton over both TCP paths: the bus drops 2nd copies
+        rt.bus.subscribe(t, **({"two_paths": cfg.skeleton_two_paths} if t == "net.skeleton" else {}))
     if cfg.compare:
         rt.bus.subscribe("scan.view", latest_only=True)
-    viewer.bus_drops = rt.bus.drops.total
+    bridge = None
     if web is not None:
         from .web.bridge import WebBridge
-        viewer.web = WebBridge(web)
+        bridge = WebBridge(web)
         rt.log.info("viewer: web page at %s%s; the page skins on its GPU (LBS)", web.url().split("?")[0],
                     ", token required" if web.token else "")
         if not web.token and web.bind not in ("127.0.0.1", "::1", "localhost"):
             rt.log.warning("viewer: the web page is open to the network on %s without a token (--web-token)", web.bind)
+    viewer = Viewer(renderer, method=cfg.skinning, pause_after_s=cfg.pause_after_s, swap_s=cfg.swap_s, hud=cfg.hud,
+                    camera=camera_path.for_video(camera, cfg.duration) if video else camera_path.CameraPath(camera),
+                    jitter=jitter, bus_drops=rt.bus.drops.total, web=bridge,
+                    request_keyframe=(lambda: request_keyframe(rt.bus.subs["net.skeleton"])) if net else None,
+                    on_shown=frame_log.write if frame_log is not None else None)
     rt.log.info("viewer: input %s (%s), skinning %s, %s", cfg.input, ", ".join(topics), cfg.skinning,
                 "web page only" if web_only else "headless" if headless else "window")
     try:
         if cfg.screenshot:
             return loops.screenshot(rt, viewer, cfg)
         if cfg.output:
-            return loops.record(rt, viewer, cfg, size)
+            return loops.video(rt, viewer, cfg, size)
         if web_only:
             return loops.serve(rt, viewer)
         if cfg.frame_log:

@@ -42,8 +42,13 @@ def local_rotations(frame: dict, bind_rotation_xyzw: np.ndarray) -> np.ndarray:
     """One skeleton frame (``position_m`` (25, 3) metres camera space, optional
     ``orientation_xyzw`` (25, 4) and ``has_orientation``) -> (25, 4) float64 xyzw rotation of each
     joint node relative to its parent node (the root: its world rotation), w >= 0."""
-    R = bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")),
-                           rest=bind_rotation_xyzw)
+    return local_from_bones(bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"),
+                                                      bool(frame.get("has_orientation")), rest=bind_rotation_xyzw))
+
+
+def local_from_bones(R: np.ndarray) -> np.ndarray:
+    """(25, 3, 3) bone rotations (camera space, the bind rotations as rest) -> (25, 4) float64
+    xyzw rotation of each joint node relative to its parent node (the root: its world rotation), w >= 0."""
     Rp = R[np.maximum(PARENTS, 0).astype(np.int64)]
     Rp[0] = np.eye(3)
     return mat_to_quat(np.swapaxes(Rp, -1, -2) @ R)
@@ -51,9 +56,18 @@ def local_rotations(frame: dict, bind_rotation_xyzw: np.ndarray) -> np.ndarray:
 
 def encode(frame: dict, bind_rotation_xyzw: np.ndarray, number: int, scan_id: int) -> bytes:
     """The :data:`POSE_BYTES`-byte pose message of one skeleton frame (see the module docstring)."""
-    q = local_rotations(frame, bind_rotation_xyzw)[list(MOVING)]
-    root = np.asarray(frame["position_m"], np.float64)[0]
-    head = HEADER.pack(POSE, 0, int(scan_id) & 0xFFFF, int(number) & 0xFFFFFFFF, int(frame.get("stamp_ns", 0)),
+    R = bone_frames.bone_matrices(frame["position_m"], frame.get("orientation_xyzw"), bool(frame.get("has_orientation")),
+                                  rest=bind_rotation_xyzw)
+    return encode_bones(R, np.asarray(frame["position_m"])[0], int(frame.get("stamp_ns", 0)), number, scan_id)
+
+
+def encode_bones(R: np.ndarray, root_m, stamp_ns: int, number: int, scan_id: int) -> bytes:
+    """The pose message from a frame's (25, 3, 3) bone rotations (as
+    :meth:`services.viewer.animate.Skinner.bones` gives them: the viewer works them out once per
+    frame for the desktop view and the page), its (3,) root joint position (metres) and stamp."""
+    q = local_from_bones(R)[list(MOVING)]
+    root = np.asarray(root_m, np.float64)
+    head = HEADER.pack(POSE, 0, int(scan_id) & 0xFFFF, int(number) & 0xFFFFFFFF, int(stamp_ns),
                        *(float(x) for x in root))
     return head + np.round(np.clip(q, -1.0, 1.0) * _Q_SCALE).astype("<i2").tobytes()
 
