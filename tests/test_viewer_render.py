@@ -192,3 +192,58 @@ def test_headless_frames_render_each_pose_once_and_log_it(synthetic, model, tmp_
         assert x["arrival_s"] <= x["applied_s"] <= x["shown_s"] and x["delay_ms"] == 0.0
     assert viewer.hud.parts_ms()["render"] > 0 and viewer.hud.parts_ms()["buffer"] == 0.0
     r.close()
+
+
+def test_the_cached_room_gives_the_picture_of_a_full_render(model):
+    """The room drawn once and copied under each frame (room_cache) against the same scene drawn
+    whole each time: the same pixels with the person moving (no trail of the last frame), after
+    the camera moves (the room drawn again), and after the window's room changes."""
+    from services.viewer.room import Navigator, Room
+    from services.viewer.animate import Skinner
+    sk = Skinner(model)
+    room = Room.around(model.vertices_m)
+    rs = [Renderer((480, 270), room=room, cache_room=c) for c in (True, False)]
+    try:
+        actors = [r.set_person(model, *sk.pose(model.joints_m)) for r in rs]
+        for r in rs:
+            r.set_texts("", ["render 30 fps (dqs)", "frames lost 0"])
+        nav = Navigator(room, target=model.joints_m[0])
+
+        def frame(shift_m, nav):
+            imgs, modes = [], []
+            for r, a in zip(rs, actors):
+                pts, nrm = a.buffers()
+                v, n = sk.pose(model.joints_m + np.float32(shift_m))
+                pts[:], nrm[:] = v, n
+                a.modified()
+                r.set_camera(*nav.camera())
+                modes.append(r.render())
+                imgs.append(r.image().astype(int))
+            return modes[0], imgs
+
+        def same(imgs):
+            return (np.abs(imgs[0] - imgs[1]).max(2) > 8).mean()
+
+        frame((0, 0, 0), nav)
+        for k, shift in enumerate(([0.3, 0, 0], [-0.3, 0, 0.2], [0.1, 0.05, 0])):
+            mode, imgs = frame(shift, nav)
+            assert mode == "cached" and same(imgs) < 0.001, (k, same(imgs))
+        assert rs[0].room_cache.captures == 1
+        nav.orbit(0.6)  # the camera moves: drawn whole, then the room is captured again
+        mode, imgs = frame([0.2, 0, 0], nav)
+        assert mode == "full" and same(imgs) < 0.001
+        mode, imgs = frame([0.25, 0, 0], nav)
+        assert mode == "cached" and same(imgs) < 0.001 and rs[0].room_cache.captures == 2
+        for r in rs:
+            r.set_room(Room.around(model.vertices_m + np.float32([0.8, 0, 0])))
+        frame([0.25, 0, 0], nav)
+        mode, imgs = frame([0.3, 0, 0], nav)
+        assert mode == "cached" and same(imgs) < 0.001 and rs[0].room_cache.captures == 3
+        # and the person is in the picture at all (not only the room)
+        bare = rs[1]
+        actors[1].actor.VisibilityOff()
+        bare.render()
+        assert (np.abs(bare.image().astype(int) - imgs[0]).max(2) > 30).mean() > 0.02
+    finally:
+        for r in rs:
+            r.close()
