@@ -3,9 +3,12 @@ fps at 1280x720 for the default person (the MakeHuman body, 13,380 vertices; als
 ~53,500 vertices, the size of a Poisson-depth-9 scan), animated with the real Kinect v2 recording.
 
 Render fps counts what a video frame costs: skin + render + read the image back (llvmpipe
-renders asynchronously, so a render without the read-back is not a frame). Besides wall-clock
-medians the output has CPU-time medians (``*_cpu_ms``): the cost on an idle core, which is what
-to compare when other processes share the machine (``load_avg_1m`` says how busy it was).
+renders asynchronously, so a render without the read-back is not a frame). With a still camera
+the room is drawn once and copied under each frame (``services.viewer.room_cache``);
+``*_room_each_frame`` is the 13k person with the room drawn every frame (a moving camera, and
+every frame before the cache). Besides wall-clock medians the output has CPU-time medians
+(``*_cpu_ms``): the cost on an idle core, which is what to compare when other processes share
+the machine (``load_avg_1m`` says how busy it was).
 """
 from __future__ import annotations
 
@@ -88,10 +91,11 @@ def run(args) -> int:
         from services.viewer.room import Navigator, Room
         w, h = size
         out["render_size"] = f"{w}x{h}"
-        for tag, m in models:
+        runs = [(tag, m, True) for tag, m in models] + [(f"{models[0][0]}_room_each_frame", models[0][1], False)]
+        for tag, m, cache_room in runs:
             sk = Skinner(m)
             room = Room.around(m.vertices_m)
-            r = Renderer((w, h), off_screen=True, room=room)
+            r = Renderer((w, h), off_screen=True, room=room, cache_room=cache_room)
             v, nrm = sk.pose(m.joints_m)
             a = r.set_person(m, v, nrm)
             r.set_camera(*Navigator(room, target=m.joints_m[0]).camera())
