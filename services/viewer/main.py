@@ -44,7 +44,8 @@ def _run(cfg, web) -> int:
 
     from . import camera_path, loops
     from .animate import single_thread_blas
-    from .app import LOCAL_TOPICS, NET_TOPICS, Viewer
+    from .app import Viewer
+    from .intake import LOCAL_TOPICS, NET_TOPICS
     from .jitter import JitterBuffer
 
     single_thread_blas()  # tiny per-frame products: BLAS threads only cost (see animate.py)

@@ -70,7 +70,7 @@ class ViewerState:
         self.scan_id: int | None = None
         self.old_model = None
         self._swap_t0: float | None = None
-        self.frame: dict | None = None  # last applied skeleton frame
+        self.frame = None  # the last applied skeleton frame (a services.viewer.frame.SkeletonFrame)
         self.arrivals = Rate()  # skeleton frames of the followed body reaching the viewer (the stream)
         self.applied = Rate()  # frames applied to the model (the render loop)
         self.bad_counts: Counter = Counter()
@@ -92,7 +92,7 @@ class ViewerState:
         """A usable skeleton frame of the followed body arrived (before the jitter buffer)."""
         self.arrivals.add(now)
 
-    def on_frame(self, frame: dict, now: float) -> None:
+    def on_frame(self, frame, now: float) -> None:
         """A skeleton frame was applied (after the jitter buffer)."""
         self.frame = frame
         self.applied.add(now)
