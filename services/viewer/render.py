@@ -304,7 +304,8 @@ class Renderer:
                            "view_up": [round(x, 4) for x in cam.GetViewUp()],
                            "view_angle_deg": round(cam.GetViewAngle(), 3),
                            "parallel": bool(cam.GetParallelProjection())},
-                "texts": sorted(n for n, t in self.overlay[self.views[-1]].texts.items() if t)}
+                "texts": sorted(n for n, t in self.overlay[self.views[-1]].texts.items() if t),
+                "room_cache": None if self.room_cache is None else self.room_cache.status()}
 
     def close(self) -> None:
         self.plotter.close()
