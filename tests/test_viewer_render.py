@@ -62,8 +62,8 @@ def test_screenshot_of_a_known_pose_matches_the_sensor_mask(synthetic, model):
     for k, f in frames.items():
         viewer.handle(_msg("sensor.bodies", {"bodies": f.bodies}, f.stamp_ns + 1, k), 1.0 + k)
         viewer.step(1.0 + k)  # applies the frame, skins, renders
-        assert viewer.state.frame["seq"] == k
-        _silhouette(viewer._shown[model.scan_id])
+        assert viewer.state.frame.seq == k
+        _silhouette(viewer.scene.people[model.scan_id])
         r.set_intrinsics_camera(cal.depth)
         r.render()
         mask = r.image(mirror=True).max(2) > 128
@@ -132,11 +132,11 @@ def test_new_scan_cross_fades_in_the_scene(model, tmp_path):
     for t in (1.0, 1.25, 1.5, 1.75, 2.1):
         viewer.step(t)
         frames.append(r.image())
-        shown = viewer._shown
+        shown = viewer.scene.people
         if t < 2.0:
             a_old, a_new = shown[model.scan_id]._opacity, shown[m2.scan_id]._opacity
             assert a_old + a_new == pytest.approx(1.0)
-    assert list(viewer._shown) == [m2.scan_id]  # the old model is gone after the fade
+    assert list(viewer.scene.people) == [m2.scan_id]  # the old model is gone after the fade
     assert np.abs(frames[0].astype(int) - frames[-1]).max() > 50
     for name in ("swap.mp4", "swap.gif"):  # the headless writers take these frames
         with VideoWriter(tmp_path / name, 10, (320, 180)) as w:
@@ -166,11 +166,13 @@ def test_headless_frames_render_each_pose_once_and_log_it(synthetic, model, tmp_
     times of its parts, in order; a step with nothing new renders nothing."""
     import json
 
+    from services.viewer.jitter import JitterBuffer
     from services.viewer.loops import FrameLog
     src, frames = synthetic
     r = Renderer((160, 90))
-    viewer = Viewer(r, jitter_ms=0)
-    log = FrameLog(str(tmp_path / "frames.jsonl"), viewer)
+    jitter = JitterBuffer(0.0)
+    log = FrameLog(str(tmp_path / "frames.jsonl"), jitter)
+    viewer = Viewer(r, jitter=jitter, on_shown=log.write)
     renders = []
     render = r.render
     r.render = lambda: (renders.append(1), render())
@@ -190,3 +192,58 @@ def test_headless_frames_render_each_pose_once_and_log_it(synthetic, model, tmp_
         assert x["arrival_s"] <= x["applied_s"] <= x["shown_s"] and x["delay_ms"] == 0.0
     assert viewer.hud.parts_ms()["render"] > 0 and viewer.hud.parts_ms()["buffer"] == 0.0
     r.close()
+
+
+def test_the_cached_room_gives_the_picture_of_a_full_render(model):
+    """The room drawn once and copied under each frame (room_cache) against the same scene drawn
+    whole each time: the same pixels with the person moving (no trail of the last frame), after
+    the camera moves (the room drawn again), and after the window's room changes."""
+    from services.viewer.room import Navigator, Room
+    from services.viewer.animate import Skinner
+    sk = Skinner(model)
+    room = Room.around(model.vertices_m)
+    rs = [Renderer((480, 270), room=room, cache_room=c) for c in (True, False)]
+    try:
+        actors = [r.set_person(model, *sk.pose(model.joints_m)) for r in rs]
+        for r in rs:
+            r.set_texts("", ["render 30 fps (dqs)", "frames lost 0"])
+        nav = Navigator(room, target=model.joints_m[0])
+
+        def frame(shift_m, nav):
+            imgs, modes = [], []
+            for r, a in zip(rs, actors):
+                pts, nrm = a.buffers()
+                v, n = sk.pose(model.joints_m + np.float32(shift_m))
+                pts[:], nrm[:] = v, n
+                a.modified()
+                r.set_camera(*nav.camera())
+                modes.append(r.render())
+                imgs.append(r.image().astype(int))
+            return modes[0], imgs
+
+        def same(imgs):
+            return (np.abs(imgs[0] - imgs[1]).max(2) > 8).mean()
+
+        frame((0, 0, 0), nav)
+        for k, shift in enumerate(([0.3, 0, 0], [-0.3, 0, 0.2], [0.1, 0.05, 0])):
+            mode, imgs = frame(shift, nav)
+            assert mode == "cached" and same(imgs) < 0.001, (k, same(imgs))
+        assert rs[0].room_cache.captures == 1
+        nav.orbit(0.6)  # the camera moves: drawn whole, then the room is captured again
+        mode, imgs = frame([0.2, 0, 0], nav)
+        assert mode == "full" and same(imgs) < 0.001
+        mode, imgs = frame([0.25, 0, 0], nav)
+        assert mode == "cached" and same(imgs) < 0.001 and rs[0].room_cache.captures == 2
+        for r in rs:
+            r.set_room(Room.around(model.vertices_m + np.float32([0.8, 0, 0])))
+        frame([0.25, 0, 0], nav)
+        mode, imgs = frame([0.3, 0, 0], nav)
+        assert mode == "cached" and same(imgs) < 0.001 and rs[0].room_cache.captures == 3
+        # and the person is in the picture at all (not only the room)
+        bare = rs[1]
+        actors[1].actor.VisibilityOff()
+        bare.render()
+        assert (np.abs(bare.image().astype(int) - imgs[0]).max(2) > 30).mean() > 0.02
+    finally:
+        for r in rs:
+            r.close()
