@@ -124,8 +124,8 @@ def write_stills(video: Path, folder: Path) -> list[Path]:
 
 
 def viewer_figures(logs: dict[str, list[dict]]) -> dict:
-    """The viewer's closing line (``video written``): its fields, when it logged one."""
-    r = _first(logs.get("viewer", []), "video written")
+    """The viewer's closing line (``viewer: wrote FILE: ...``): its fields, when it logged one."""
+    r = _first(logs.get("viewer", []), "viewer: wrote")
     return {k: v for k, v in (r or {}).items() if k not in ("ts", "level", "service", "logger", "msg")}
 
 

@@ -37,7 +37,7 @@ def test_phases_milestones_and_stills(tmp_path):
         {"ts": 202.5, "msg": "scan.body published", "timings_s": {"total": 2.1}}) + "\n")
     (logs / "viewer.log").write_text("\n".join(json.dumps(r) for r in [
         {"ts": 202.7, "msg": "body model 3 received"}, {"ts": 203.0, "msg": "first animated pose of body model 3"},
-        {"ts": 230.0, "msg": "video written", "frames": 9, "render_fps": 12.5}]) + "\n")
+        {"ts": 230.0, "msg": "viewer: wrote out/demo.mp4: 9 frames", "frames": 9, "render_fps": 12.5}]) + "\n")
     _video(tmp_path / "demo.mp4", list(range(0, 90, 10)))
     d = demo_figures.figures(tmp_path)
     assert d["phases_s"] == {"set-up": 4.5, "session": 25.5}

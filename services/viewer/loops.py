@@ -81,9 +81,14 @@ def video(rt, viewer, cfg, size) -> int:
     spent = time.monotonic() - t0
     print(file=sys.stderr)
     first = viewer.first_pose_after_model_s()
+    fps = writer.frames / spent if spent > 0 else 0.0
+    # the fields are the demo's closing figures (scripts/demo_figures.py reads them)
     rt.log.info("viewer: wrote %s: %d frames at %.0f fps; rendered at %.1f fps (%s); first pose %s after the model",
-                cfg.output, writer.frames, cfg.video_fps, writer.frames / spent if spent > 0 else 0.0,
-                _pace(writer.frames, cfg.video_fps, spent), "-" if first is None else f"{first:.2f} s")
+                cfg.output, writer.frames, cfg.video_fps, fps, _pace(writer.frames, cfg.video_fps, spent),
+                "-" if first is None else f"{first:.2f} s",
+                extra={"fields": {"frames": writer.frames, "video_fps": cfg.video_fps, "render_fps": round(fps, 2),
+                                  "render_s": round(spent, 2),
+                                  "first_pose_after_model_s": None if first is None else round(first, 3)}})
     return 0
 
 
