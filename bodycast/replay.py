@@ -21,6 +21,10 @@ re-sends, health) until ~1.5 ms before a message is due, then the last stretch i
 * ``--paused`` starts paused. SIGUSR1 toggles pause/resume (``kill -USR1 PID``); on a terminal,
   Enter resumes too. While paused, latched topics keep being served.
 * ``--rate 0`` sends as fast as possible (high-water marks may then drop large frames).
+* A series (``bodycast record --split-size/--split-duration``) plays as one recording, part after
+  part on one timeline: give its folder, its files in order, or its first file (``rec_0000.mcap``;
+  :func:`bodycast.mcapio.series`). A truncated part (a crashed recorder's last) is played up to
+  its last complete record.
 * ``--realtime`` runs the replay under SCHED_FIFO (needs root or CAP_SYS_NICE; falls back with
   a warning). On a machine whose CPUs are busy, an ordinary process can wake up several ms
   late; a real-time one wakes within microseconds. The final line reports send lateness.
@@ -46,7 +50,7 @@ SPIN_S = 0.0015
 
 
 def add_arguments(p):
-    p.add_argument("file", metavar="FILE.mcap")
+    p.add_argument("file", nargs="+", metavar="FILE.mcap", help="a recording, a series' folder, its files or its first file")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="speed factor (2 = twice as fast, 0 = no waits)")
     p.add_argument("--loop", nargs="?", const=True, default=False, type=config.boolean, metavar="BOOL",
                    help="repeat until stopped (--loop, or --loop true|false as compose passes it)")
@@ -97,10 +101,11 @@ def go_realtime(priority: int = 10) -> bool:
         return False
 
 
-def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict,
+def play_once(path, pubs: dict, clock: Clock, start_s: float, stats: dict,
               restamp: bool = False) -> mcapio.ReadResult:
-    """One pass over the file. ``stats`` accumulates {"sent": n, "bytes": n}."""
-    res = mcapio.ReadResult()
+    """One pass over the file (a path, or a list of paths: a series, see
+    :func:`bodycast.mcapio.series`). ``stats`` accumulates {"sent": n, "bytes": n}."""
+    res = mcapio.SeriesResult()
     held: dict[str, mcapio.Record] = {}
     t_first = None
     base = None
@@ -114,7 +119,7 @@ def play_once(path: str, pubs: dict, clock: Clock, start_s: float, stats: dict,
         stats["bytes"] += pubs[rec.topic].send_parts(parts)
         stats["sent"] += 1
 
-    for rec in mcapio.read(path, list(pubs), res):
+    for rec in mcapio.read_series([path] if isinstance(path, str) else path, list(pubs), res):
         if not clock.rt.running:
             break
         if t_first is None:
@@ -148,10 +153,12 @@ def run(args) -> int:
     cfg = config.load(config.COMMON, args)
     reg = registry.load()
     try:
-        chans = mcapio.channels(args.file)
+        files = mcapio.series(args.file)
+        chans = mcapio.series_channels(files)
     except (OSError, ValueError) as e:
         print(f"bodycast replay: {e}", file=sys.stderr)
         return 2
+    name = files[0] if len(files) == 1 else f"{files[0]} .. {files[-1]} ({len(files)} files)"
     missing = [t for t in args.topics or [] if t not in chans]
     if missing:
         print(f"bodycast replay: not in the recording: {', '.join(missing)}", file=sys.stderr)
@@ -161,14 +168,14 @@ def run(args) -> int:
         print(f"bodycast replay: skipping topics not in the registry: {', '.join(unknown)}", file=sys.stderr)
     topics = [t for t in topics if t in reg.topics]
     if not topics:
-        print(f"bodycast replay: nothing to replay in {args.file}", file=sys.stderr)
+        print(f"bodycast replay: nothing to replay in {name}", file=sys.stderr)
         return 2
     if args.realtime:  # before the first socket: libzmq's I/O thread inherits the policy
         go_realtime()
     rt = Runtime("replay", cfg)
     stats = {"sent": 0, "bytes": 0, "passes": 0, "timed": 0, "late_ms": collections.deque(maxlen=100_000)}
     pubs: dict = {}
-    rt.status_fn = lambda: {"file": args.file, **{k: v for k, v in stats.items() if k != "late_ms"},
+    rt.status_fn = lambda: {"file": name, **{k: v for k, v in stats.items() if k != "late_ms"},
                             "subscribers": {t: p.subscribers for t, p in pubs.items()}}
     clock = Clock(rt, args.rate, paused=args.paused)
     prev_usr1 = signal.signal(signal.SIGUSR1, clock.toggle)
@@ -181,10 +188,10 @@ def run(args) -> int:
             rt.bus.poll(20)
         while rt.running:
             timed = stats["timed"]
-            res = play_once(args.file, pubs, clock, args.start, stats, args.restamp)
+            res = play_once(files, pubs, clock, args.start, stats, args.restamp)
             stats["passes"] += 1
             if res.truncated and stats["passes"] == 1:
-                print(f"replay: {args.file} is truncated ({res.error}); replayed what was readable",
+                print(f"replay: {name} is truncated ({res.error}); replayed what was readable",
                       file=sys.stderr, flush=True)
             if not args.loop or stats["timed"] == timed:  # nothing after --start: do not spin
                 break
@@ -198,7 +205,7 @@ def run(args) -> int:
         signal.signal(signal.SIGUSR1, prev_usr1)
         rt.close()
     late = sorted(stats["late_ms"]) or [0.0]
-    print(f"replay: {stats['sent']} messages, {stats['bytes']} bytes, {stats['passes']} pass(es) of {args.file}; "
+    print(f"replay: {stats['sent']} messages, {stats['bytes']} bytes, {stats['passes']} pass(es) of {name}; "
           f"send lateness p50 {late[len(late) // 2]:.3f} ms, p99 {late[int(len(late) * 0.99)]:.3f} ms, "
           f"max {late[-1]:.3f} ms", file=sys.stderr, flush=True)
     return 0

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -85,7 +86,7 @@ def test_header_only_file_and_not_mcap(tmp_path):
     p = tmp_path / "empty.mcap"
     w = mcapio.Writer(str(p))
     w.flush()
-    w._f.close()  # as if killed before any chunk
+    os.close(w._fd)  # as if killed before any chunk (no summary, no footer)
     res = mcapio.ReadResult()
     assert list(mcapio.read(str(p), result=res)) == [] and res.truncated
     bad = tmp_path / "bad.mcap"
