@@ -32,6 +32,7 @@ BENCHES = {
     "baselines": "the thesis's wire formats, float32+zstd, VMC/OSC, raw Kinect, Mekuria, Draco, beside ours",
     "report": "every benchmark beside the thesis's tables: report.md, report.json and plots",
     "pose": "the pose service's skeleton from colour and depth against the synthetic truth: joint error, jitter, ms per frame",
+    "fuzz": "every decoder of outside bytes (skeleton, scan, envelope, MCAP) fed mutated inputs: crashes, hangs, rejections by reason, worst ms",
 }
 
 

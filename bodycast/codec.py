@@ -90,7 +90,9 @@ def decode(parts: list, topic: str = "", validate: bool = True) -> Message:
     def ext_hook(code, data):
         try:
             dt, shape, ref = msgpack.unpackb(data, raw=False)
-            dtype = _DTYPES[dt]
+            dtype = _DTYPES.get(dt) if isinstance(dt, str) else None
+            if dtype is None:  # the dtype string is outside input: not quoted
+                raise ValueError("not a dtype this codec sends")
             shape = tuple(int(s) for s in shape)
             if any(s < 0 for s in shape):
                 raise ValueError("negative dimension")
@@ -127,6 +129,8 @@ def decode(parts: list, topic: str = "", validate: bool = True) -> Message:
     header = dict(zip(names, h))
     if not isinstance(header["schema"], str):
         raise Invalid("bad_header", "schema name is not a string")
+    if header["schema"] not in schemas.load_all():  # the name is outside input: not quoted
+        raise Invalid("unknown_schema", f"a schema name of {len(header['schema'])} characters that this build does not know")
     s = schemas.get(header["schema"])
     if s.embedded:
         raise Invalid("unknown_schema", f"{s.name} is not a message schema")

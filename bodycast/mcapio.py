@@ -40,6 +40,7 @@ from mcap.writer import CompressionType, Writer as _McapWriter
 
 from . import registry
 from . import schema as schemas
+from .errors import ReasonError
 
 PROFILE = "bodycast"
 MAGIC = b"\x89MCAP0\r\n"
@@ -49,11 +50,35 @@ def pack_parts(parts) -> bytes:
     return msgpack.packb([bytes(memoryview(p).cast("B")) if not isinstance(p, bytes) else p for p in parts])
 
 
+class RecordingError(ReasonError):
+    """A file that is not a bodycast recording. ``reason``: ``not_mcap`` (no MCAP magic) or
+    ``not_bodycast`` (a message that is not a msgpack list of frames). The message never quotes
+    the file's bytes."""
+
+
 def unpack_parts(data: bytes) -> list[bytes]:
-    parts = msgpack.unpackb(data, raw=False)
+    try:
+        parts = msgpack.unpackb(data, raw=False)
+    except Exception:
+        parts = None
     if not isinstance(parts, list) or not all(isinstance(p, bytes) for p in parts):
-        raise ValueError("MCAP message is not a msgpack list of frames")
+        raise RecordingError("not_bodycast", "an MCAP message is not a msgpack list of frames")
     return parts
+
+
+def _why(e: Exception) -> tuple[str, str]:
+    """(reason, one fixed line) for what stopped a read; never the library's text, which can
+    quote the file's bytes (a record's fields)."""
+    name = type(e).__name__
+    if name in ("EndOfFile", "EOFError", "error"):  # struct.error: a record cut short
+        return "truncated", f"{name}: the file ends inside a record (writer killed before its footer)"
+    if name == "CRCValidationError":
+        return "bad_crc", f"{name}: a chunk's CRC does not match its data"
+    if name == "RecordLengthLimitExceeded":
+        return "bad_record", f"{name}: a record longer than 4 GiB"
+    if name == "UnsupportedCompressionError":
+        return "bad_record", f"{name}: a chunk in an unknown compression"
+    return "bad_record", f"{name}: a record that does not parse"
 
 
 class WriteStopped(OSError):
@@ -323,21 +348,23 @@ class ReadResult:
     """Filled in while :func:`read` iterates; final once the iterator is exhausted."""
     truncated: bool = False
     error: str = ""
+    reason: str = ""  # truncated | bad_crc | bad_record, when truncated
     channels: dict = field(default_factory=dict)  # topic -> {"latched": bool, "schema": name}
 
 
 def check_magic(path: str) -> None:
-    """Raise ValueError unless ``path`` starts with the MCAP magic (OSError if unreadable)."""
+    """Raise RecordingError unless ``path`` starts with the MCAP magic (OSError if unreadable)."""
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
     if head != MAGIC:
-        raise ValueError(f"{path}: not an MCAP file (starts with {head[:8]!r})")
+        raise RecordingError("not_mcap", f"{path}: not an MCAP file ({'empty' if not head else 'no MCAP magic'})")
 
 
 def read(path: str, topics: list[str] | None = None, result: ReadResult | None = None) -> Iterator[Record]:
     """Messages in file order. A file cut off mid-write ends the iteration at its last complete
-    record and sets ``result.truncated`` instead of raising. A file that is not MCAP, or whose
-    messages are not bodycast frame lists, raises ValueError; a missing file raises OSError."""
+    record and sets ``result.truncated`` (and ``reason``, ``error``) instead of raising. A file
+    that is not MCAP, or whose messages are not bodycast frame lists, raises RecordingError (a
+    ValueError); a missing file raises OSError."""
     result = result if result is not None else ReadResult()
     want = set(topics) if topics else None
     chans: dict[int, Channel] = {}
@@ -351,8 +378,7 @@ def read(path: str, topics: list[str] | None = None, result: ReadResult | None =
                 break
             except Exception as e:  # EOF inside a record, bad CRC, missing footer
                 result.truncated = True
-                result.error = f"{type(e).__name__}: {e}" if str(e) else \
-                    f"{type(e).__name__}: the file ends inside a record (writer killed before its footer)"
+                result.reason, result.error = _why(e)
                 break
             if ch.id not in chans:
                 chans[ch.id] = ch
@@ -362,8 +388,8 @@ def read(path: str, topics: list[str] | None = None, result: ReadResult | None =
                 continue
             try:
                 parts = unpack_parts(msg.data)
-            except Exception as e:
-                raise ValueError(f"{path}: not a bodycast recording ({ch.topic}: {e})") from None
+            except RecordingError as e:
+                raise RecordingError(e.reason, f"{path}: not a bodycast recording (channel {ch.id}: {e.detail})") from None
             yield Record(ch.topic, parts, msg.log_time, msg.publish_time, ch.metadata.get("latched") == "true")
 
 

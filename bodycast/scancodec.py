@@ -156,11 +156,12 @@ def decode(codec_name: str, payload: bytes, scan_id: int = 0) -> BodyModel:
     """(codec name, payload) -> BodyModel (vertex order is Draco's, not the sender's).
     Raises :class:`ScanCodecError` for unknown codecs and corrupt payloads."""
     if codec_name not in CODECS:
-        raise ScanCodecError("unknown_codec", f"{codec_name!r}; this build reads {', '.join(CODECS)}")
+        raise ScanCodecError("unknown_codec", f"a name of {len(str(codec_name))} characters, not one of {', '.join(CODECS)} "
+                                              "(this build's)")  # the name itself is not quoted: it is outside input
     try:
         d = msgpack.unpackb(bytes(payload), raw=False)
     except Exception as e:
-        raise ScanCodecError("not_msgpack", f"{type(e).__name__}: {e}") from None
+        raise ScanCodecError("not_msgpack", f"{type(e).__name__}: {' '.join(str(e).split())[:160]}") from None
     if not isinstance(d, dict) or d.get("v") != VERSION:
         raise ScanCodecError("bad_payload", "not a version 1 payload map")
     try:
@@ -200,5 +201,5 @@ def decode(codec_name: str, payload: bytes, scan_id: int = 0) -> BodyModel:
                          icp_rmse_m=meta.get("icp_rmse_m"), boundary_length_m=meta.get("boundary_length_m"))
     except ScanCodecError:
         raise
-    except Exception as e:
-        raise ScanCodecError("bad_payload", f"{type(e).__name__}: {e}") from None
+    except Exception as e:  # one bounded line (OpenCV's messages span lines)
+        raise ScanCodecError("bad_payload", f"{type(e).__name__}: {' '.join(str(e).split())[:160]}") from None
