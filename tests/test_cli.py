@@ -66,6 +66,7 @@ BAD_INPUT = {
     "bench report": ["bench", "report", "--out", "{mcap}"],
     "bench unknown": ["bench", "nope"],
     "bench pose": ["bench", "pose", "--frames", "-1"],
+    "bench fuzz": ["bench", "fuzz", "--count", "0"],
     "sensor realsense": ["sensor", "--source", "realsense", "--input", "{mcap}"],
     "sensor k4a": ["sensor", "--source", "k4a", "--input", "{mcap}"],
     "pose": ["pose", "--width-px", "many"],
