@@ -18,12 +18,12 @@ COUNTS = {"skeleton": 2000, "scan": 2000, "envelope": 2000, "mcap": 800}
 
 @pytest.mark.parametrize("name", fuzz.TARGETS)
 def test_decoder_answers_every_input_with_a_result_or_a_counted_reason(name):
-    r = fuzz.fuzz(name, COUNTS[name], seed=11, limit_ms=5000)
+    r = fuzz.fuzz(name, COUNTS[name], seed=11)
     print(name, fuzz.summary(name, r))
     assert r["crashes"] == [] and r["hangs"] == [] and r["bad_messages"] == []
     assert r["inputs"] == COUNTS[name] == r["accepted"] + sum(r["rejected"].values())
     assert r["accepted"] > 0 and len(r["rejected"]) >= 3  # seeds decode; mutations reach several checks
-    assert r["worst_ms"] < 5000
+    assert r["worst_ms"] < r["limit_ms"]
 
 
 @pytest.mark.parametrize("name", fuzz.TARGETS)
