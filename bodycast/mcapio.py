@@ -93,6 +93,7 @@ class WriteStopped(OSError):
         full = cause.errno in (errno.ENOSPC, errno.EDQUOT)
         what = "disk full" if full else f"write failed ({os.strerror(cause.errno) if cause.errno else cause})"
         tail = ("the file is finished and readable" if finished else
+                "nothing could be written: no file was left" if not file_bytes else
                 "no room left for its summary: the file ends at its last whole chunk (read as truncated)")
         super().__init__(cause.errno, f"{what} after {messages} messages ({file_bytes / 1e6:.1f} MB) in {path}; {tail}")
 
@@ -264,6 +265,14 @@ class Writer:
         stats, n_chunks, n_msgs = self._committed
         self._closed = True
         finished = False
+        if self.file_bytes == 0:  # not even the magic and header made it: no file rather than a broken one
+            os.close(self._fd)
+            self._release_reserve()
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            raise WriteStopped(self.path, cause, 0, 0, False) from None
         try:
             os.ftruncate(self._fd, self.file_bytes)
             os.lseek(self._fd, self.file_bytes, os.SEEK_SET)

@@ -109,6 +109,19 @@ def test_writer_on_a_full_disk_finishes_the_file_with_every_whole_chunk(small_di
     w.close()  # a no-op once stopped
 
 
+def test_writer_on_a_disk_already_full_leaves_no_broken_file(small_disk):
+    filler = small_disk / "filler"
+    with open(filler, "wb") as f:
+        with pytest.raises(OSError):
+            while True:
+                f.write(b"\xff" * 65536)
+                f.flush()
+    with pytest.raises(OSError) as e:  # WriteStopped, or the reserve's own ENOSPC
+        mcapio.Writer(str(small_disk / "late.mcap"))
+    assert "\n" not in str(e.value)
+    assert not (small_disk / "late.mcap").exists() and not (small_disk / ".late.mcap.reserve").exists()
+
+
 # ---------------------------------------------------------------- bodycast record
 def test_record_on_a_full_disk_says_so_in_one_line_and_info_and_replay_read_the_file(small_disk, sensor):
     bus, pubs = sensor
