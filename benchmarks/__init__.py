@@ -37,6 +37,7 @@ BENCHES = {
     "report": "bus bandwidth, scan, baselines, skeleton, latency and fidelity beside the thesis's tables: "
               "report.md, report.json and plots (the others run alone: bench report --help says why)",
     "pose": "the pose service's skeleton from colour and depth against the synthetic truth: joint error, jitter, ms per frame",
+    "fuzz": "every decoder of outside bytes (skeleton, scan, envelope, MCAP) fed mutated inputs: crashes, hangs, rejections by reason, worst ms",
 }
 
 
