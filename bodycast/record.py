@@ -44,7 +44,7 @@ SETTINGS = [*config.COMMON, *config.scoped("record", curve.client_settings("the 
 def add_arguments(p):
     p.add_argument("-o", "--output", required=True, metavar="FILE.mcap", help="file to write (overwritten; strftime fields such as %%Y%%m%%d-%%H%%M%%S are filled "
                         "in with the start time, so a restarted recorder never overwrites the last file)")
-    p.add_argument("--topics", nargs="+", metavar="T", help="topics to record, apart or in one argument split by spaces or commas (default: every registry topic)")
+    p.add_argument("--topics", nargs="+", metavar="T", help="topics to record, apart or in one argument split by spaces or commas (default: every registry topic; on-demand ones such as scan.view only as they flow: name them to ask for them)")
     p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds (0 = until a signal)")
     p.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
                    help="write a chunk at least every S seconds (what a SIGKILL can lose)")
@@ -167,8 +167,12 @@ def run(args) -> int:
         return 2
     per_topic: dict[str, tuple[int, int]] = {}
     rt.status_fn = lambda: {"output": rec.path, "messages": rec.messages, "bytes": rec.bytes, "files": len(rec.closed) + 1}
+    named = set(words(args.topics))
     for t in topics:  # a queue of >= 1 s: completeness matters more than latency here
-        rt.bus.subscribe(t, hwm=max(default_hwm(reg.topic(t)), int(reg.topic(t).rate_hz)))
+        # an on-demand topic (scan.view) is only watched unless named: recording "everything"
+        # must not keep the segmenter meshing (a tap never makes a producer work)
+        watch = reg.topic(t).on_demand and t not in named
+        rt.bus.subscribe(t, hwm=max(default_hwm(reg.topic(t)), int(reg.topic(t).rate_hz)), watch=watch)
     start = time.monotonic()
     next_progress = start + PROGRESS_S
     stopped = None

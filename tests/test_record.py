@@ -132,3 +132,35 @@ def test_a_strftime_name_and_one_argument_of_topics_as_compose_passes_them(tmp_p
     assert (tmp_path / "new" / time.strftime("s-%Y.mcap")).exists()
     r = h.run(["record", "-o", str(tmp_path / "x.mcap"), "--topics", "sensor.bodies,no.such"], OFFSET)
     assert r.returncode == 2 and "'no.such'" in r.stderr
+
+
+def _until(bus, cond, what: str, timeout_s: float = 30.0) -> None:
+    end = time.monotonic() + timeout_s  # a cold `bodycast record` start takes seconds on a busy machine
+    while not cond():
+        assert time.monotonic() < end, what
+        bus.poll(50)
+
+
+def test_recording_everything_only_watches_an_on_demand_topic(tmp_path):
+    """Recording every topic must not keep the segmenter meshing: scan.view (registry on_demand)
+    is only watched, and it is still recorded as it flows; naming it asks for it (a consumer)."""
+    bus = Bus("segmenter")
+    pub = bus.publisher("scan.view", endpoint=endpoint("scan.view"))
+    try:
+        proc = h.start(["record", "-o", str(tmp_path / "all.mcap")], OFFSET)
+        try:
+            _until(bus, lambda: pub.subscribers == 1, "record never subscribed scan.view")
+            assert (pub.consumers, pub.watchers) == (0, 1)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.communicate(timeout=30)
+        _until(bus, lambda: pub.subscribers == 0, "record's unsubscribe never came")
+        proc = h.start(["record", "-o", str(tmp_path / "view.mcap"), "--topics", "scan.view"], OFFSET)
+        try:
+            _until(bus, lambda: pub.subscribers == 1, "record --topics scan.view never subscribed")
+            assert (pub.consumers, pub.watchers) == (1, 0)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.communicate(timeout=30)
+    finally:
+        bus.close()

@@ -42,6 +42,7 @@ from bodycast import paths
 RUNS = ("scan", "baselines", "skeleton", "latency", "fidelity")
 #: benchmark -> why the report leaves it out; with RUNS, every ``bodycast bench`` name but this one
 LEFT_OUT = {
+    "fuzz": "a robustness check (crashes, hangs, rejections by reason), not a figure; no thesis table",
     "rigger": "its build time is inside scan's processing time, which the report gives",
     "sensor": "one service's speed; no thesis table",
     "segmenter": "one service's speed; no thesis table",
