@@ -39,6 +39,7 @@ class Link:
         self.bus = Bus("victim")
         self.pubs = {}
         self.tseq = {t: 0 for t in TOPICS}
+        self.stamps: dict = {}  # topic -> (mono ns, wall ns) of its newest transport frame
         self.sent = 0
         self.delivered = 0
         self.valid_sent = 0
@@ -77,11 +78,14 @@ def transport(r: random.Random, link, topic) -> bytes:
         return r.randbytes(r.randrange(13))
     if kind == "short":
         return msgpack.packb([link.tseq[topic]])
+    if kind == "repeat" and topic in link.stamps:  # a re-send: the same tseq and stamps (bodycast.freshness)
+        return msgpack.packb([link.tseq[topic], *link.stamps[topic]])
     if kind == "jump":
         link.tseq[topic] += r.randrange(2, 1000)
     elif kind == "fresh":
         link.tseq[topic] += 1
-    return msgpack.packb([link.tseq[topic], time.monotonic_ns(), time.time_ns()])
+    link.stamps[topic] = (time.monotonic_ns(), time.time_ns())
+    return msgpack.packb([link.tseq[topic], *link.stamps[topic]])
 
 
 msgpack_values = st.recursive(

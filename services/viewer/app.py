@@ -89,7 +89,7 @@ class Viewer:
             return False
         f.applied_s = now
         f.buffer_delay_ms = self.jitter.delay_ms
-        if f.arrival_s is not None:
+        if f.arrival_s is not None and f.arrival_exact:  # one read late would shorten its buffer part
             self.hud.on_applied((now - f.arrival_s) * 1e3)
         self.state.on_frame(f, now)
         if self.state.model is not None and self.first_pose_s is None:
@@ -119,7 +119,8 @@ class Viewer:
         or 0.25 s passed since the last render (headless loops that render each pose once).
         ``camera_t``: the camera path's clock, s (a video's own; None: since the first live pose).
         Returns the state name."""
-        now = time.monotonic() if now is None else now
+        t_start = time.monotonic()
+        now = t_start if now is None else now
         applied = self.apply_due(now)
         st = self.state
         if self.web is None and self.renderer is None:
@@ -136,7 +137,9 @@ class Viewer:
                               self.help_visible, camera_t)
             if render:
                 self.renderer.render()
-                self._rendered(time.monotonic())
+                # on the clock of ``now``: a video steps on its own clock, behind real time on a
+                # slow machine, and shows its frame as soon as this step's own work is done
+                self._rendered(now + (time.monotonic() - t_start))
         return st.state(now)
 
     def _hud_lines(self) -> list[str]:

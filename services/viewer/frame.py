@@ -20,6 +20,7 @@ class SkeletonFrame:
     tracking_state: np.ndarray | None = None  # (25,) uint8
     # set by the intake when it reaches the viewer
     arrival_s: float | None = None  # the loop read it (monotonic s); the web page's latency starts here
+    arrival_exact: bool = True  # read as it arrived, not after waiting unread through a render
     recv_wall_ns: int | None = None  # the bus's receive stamp (wall clock, ns)
     # set when the jitter buffer hands it out
     applied_s: float | None = None  # out of the jitter buffer (monotonic s)

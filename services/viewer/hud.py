@@ -3,7 +3,7 @@
 :class:`HudStats` is fed by the loop (plain numbers, no rendering) and :meth:`HudStats.lines`
 gives the text the renderer draws (toggle with ``h``).
 
-* render fps: frames drawn in the last second;
+* render fps: frames drawn in the last second (on the step's clock: a video's own);
 * skeleton latency, in measured parts (each the median of the last 30 frames, ms):
   ``network``: receive time minus the frame's header ``stamp_ns`` (sensor capture, wall clock;
   needs synchronised clocks across hosts), of the skeleton messages read as they arrived: one
@@ -69,7 +69,11 @@ class HudStats:
         self.scan_line = f"scan {scan_id}: {n_vertices} vertices, {n_faces} triangles, {nbytes / 1000:.0f} kB"
 
     def fps(self, now: float) -> float:
-        r = [t for t in self._render if t >= now - self.window_s]
+        """Frames drawn in the second up to the newest render, or up to ``now`` if that is older:
+        render instants are on the step's clock (a video's own, behind real time on a slow
+        machine), so a window ending at real time would miss them."""
+        end = min(now, self._render[-1]) if self._render else now
+        r = [t for t in self._render if t > end - self.window_s]
         return len(r) / self.window_s
 
     def kbit_s(self, now: float) -> float:

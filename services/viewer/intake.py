@@ -162,6 +162,7 @@ class Intake:
             raise BadInput("degenerate_skeleton", "all joints within 5 cm")
         counted = self.count_lost(body_id, frame.seq, frame.stamp_ns)
         frame.arrival_s = now
+        frame.arrival_exact = self._read_promptly()
         frame.recv_wall_ns = recv_wall_ns
         self.state.on_arrival(now)  # the stream's clock, apart from when the renderer applies it
         if self.jitter.push(frame.stamp_ns, frame, int(now * 1e9), int(self._waited_s * 1e9)):
