@@ -155,3 +155,18 @@ def wait_healthy(service: str, offset: int, timeout_s: float = 15.0) -> dict:
         if reply:
             return reply
     raise TimeoutError(f"{service} not healthy after {timeout_s} s")
+
+
+def publisher(bus, topic: str, endpoint: str, timeout_s: float = 10.0):
+    """``bus.publisher(topic, endpoint=endpoint)``, trying again while the port is still held: a
+    socket closed a moment ago (the previous test's) frees its port in libzmq's I/O thread, soon
+    but not at once."""
+    import zmq
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            return bus.publisher(topic, endpoint=endpoint)
+        except zmq.ZMQError as e:
+            if e.errno != zmq.EADDRINUSE or time.monotonic() > end:
+                raise
+            time.sleep(0.05)

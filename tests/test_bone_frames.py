@@ -154,8 +154,8 @@ def test_no_twist_jumps_over_the_real_recording(recording, has_orientation):
     P, Q = recording
     R = bone_frames.bone_matrices(P, Q, has_orientation)
     a, b = R[:-1], R[1:]
-    carried = pose._swing(a[..., 1], b[..., 1]) @ a
-    twist = np.degrees(np.abs(pose._twist_angle(b[..., 1], carried[..., 0], b[..., 0])))
+    carried = bone_frames._swing(a[..., 1], b[..., 1]) @ a
+    twist = np.degrees(np.abs(bone_frames._twist_angle(b[..., 1], carried[..., 0], b[..., 0])))
     swing = np.degrees(np.arccos(np.clip(np.sum(a[..., 1] * b[..., 1], -1), -1, 1)))
     smooth = swing < 10.0
     anc_smooth = smooth.copy()  # the bone and every bone above it moved smoothly

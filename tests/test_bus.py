@@ -172,8 +172,8 @@ def test_a_restarted_publisher_at_the_last_seen_tseq_is_delivered(buses):
     pump([pb, sb], lambda: got, collect=got)
     pub.close()
     del pb.pubs["net.skeleton"]
-    pub2 = pb.publisher("net.skeleton", endpoint=ep(8))
-    end = time.monotonic() + 5
+    pub2 = h.publisher(pb, "net.skeleton", ep(8))
+    end = time.monotonic() + 10
     while len(got) < 2:
         assert time.monotonic() < end, "the restarted publisher's message never came through"
         pub2.tseq = 0  # every try is the restarted publisher's first message: tseq 1 again

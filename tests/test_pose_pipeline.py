@@ -68,7 +68,7 @@ def test_a_scan_and_animated_skeleton_frames_from_colour_and_depth_alone(tmp_pat
         rx.close()
         for p in procs.values():
             hs.stop(p)
-    why = f"health {health}\nstderr tails " + str({n: _tail(tmp_path / f"{n}.err") for n in procs})
+    why = f"exit codes { {n: p.returncode for n, p in procs.items()} }\nhealth {health}\nstderr tails " + str({n: _tail(tmp_path / f"{n}.err") for n in procs})
     assert not dead, f"{dead} exited\n{why}"
     # the sensor sent no skeleton: every body downstream is the pose service's
     assert health["sensor"].get("source") == "synthetic" and "sensor.bodies" not in health["sensor"]["published"], why

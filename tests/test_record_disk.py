@@ -47,7 +47,7 @@ def small_disk(tmp_path):
 @pytest.fixture
 def sensor():
     bus = Bus("sensor")
-    pubs = {t: bus.publisher(t, endpoint=endpoint(t)) for t in ("sensor.bodies", "sensor.depth")}
+    pubs = {t: h.publisher(bus, t, endpoint(t)) for t in ("sensor.bodies", "sensor.depth")}
     yield bus, pubs
     bus.close()
 

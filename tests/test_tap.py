@@ -89,12 +89,12 @@ def test_the_tap_only_watches_unless_it_demands():
         try:
             _wait(bus, lambda: pub.subscribers == 1, "the tap never subscribed")
             assert (pub.consumers, pub.watchers) == (0, 1)
-            for i in range(5):
+            for i in range(5):  # one at a time: a burst of 16 MB-class views may meet the queue's bound
                 pub.publish(h.sample("scan_view"), seq=i)
-            end = time.monotonic() + 20
-            while val(m := scrape(port), "bodycast_topic_messages_total", topic="scan.view") < 5:
-                assert time.monotonic() < end, m
-                bus.poll(50)
+                end = time.monotonic() + 20
+                while val(m := scrape(port), "bodycast_topic_messages_total", topic="scan.view") < i + 1:
+                    assert time.monotonic() < end, m
+                    bus.poll(50)
         finally:
             err = stop(proc)
         assert "scan.view only watched" in err
