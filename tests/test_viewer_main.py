@@ -1,6 +1,5 @@
 """`bodycast viewer` as a process: headless MP4 (local input) and screenshot (net input) from
 real topics on loopback; the README's settings table."""
-import json
 import threading
 import time
 
@@ -15,7 +14,7 @@ from services.viewer.main import SETTINGS
 from services.viewer.video import read_video
 
 from helpers_bus import ROOT, port_offset, start
-from helpers_data import KINECTRON, shared_data
+from helpers_data import kinectron_bodies
 
 OFFSET = port_offset()
 
@@ -23,14 +22,7 @@ OFFSET = port_offset()
 @pytest.fixture(scope="module")
 def stream():
     m = makehuman_model()
-    d = json.load(open(shared_data(KINECTRON)))
-    P = np.array([[[j["cameraX"], j["cameraY"], j["cameraZ"]] for j in f["joints"]] for f in d], np.float32)
-    Q = np.array([[[j["orientationX"], j["orientationY"], j["orientationZ"], j["orientationW"]] for j in f["joints"]]
-                  for f in d], np.float32)
-    P = P - P[0, 0] + m.joints_m[0]
-    bodies = [{"tracking_id": 5, "body_number": 0, "position_m": P[k], "orientation_xyzw": Q[k],
-               "tracking_state": np.full(25, 2, np.uint8), "has_orientation": True} for k in range(len(P))]
-    return m, bodies
+    return m, kinectron_bodies(m)
 
 
 def _publish(offset, model, bodies, net: bool, stop: threading.Event):

@@ -3,7 +3,6 @@ skeleton frames over a real bus at 30 Hz, the real offscreen renderer made slow 
 sleeps 0.1 s first: about 4x slower than a 30 fps video), and the video written must still show a
 new pose in every frame (the old loop repeated a frame whenever it fell behind real time, so
 about three in four frames here were copies) and say how much slower than real time it ran."""
-import json
 import logging
 import os
 import threading
@@ -17,7 +16,7 @@ from bodycast.bus import Bus
 from bodycast.demo_person import body_model as makehuman_model
 
 from helpers_bus import port_offset, wait_subscribers
-from helpers_data import KINECTRON, shared_data
+from helpers_data import kinectron_bodies
 
 SLOW_S = 0.1  # added to every render
 FPS = 30.0
@@ -26,14 +25,7 @@ FPS = 30.0
 @pytest.fixture(scope="module")
 def stream():
     m = makehuman_model()
-    d = json.load(open(shared_data(KINECTRON)))
-    P = np.array([[[j["cameraX"], j["cameraY"], j["cameraZ"]] for j in f["joints"]] for f in d], np.float32)
-    Q = np.array([[[j["orientationX"], j["orientationY"], j["orientationZ"], j["orientationW"]] for j in f["joints"]]
-                  for f in d], np.float32)
-    P = P - P[0, 0] + m.joints_m[0]
-    bodies = [{"tracking_id": 5, "body_number": 0, "position_m": P[k], "orientation_xyzw": Q[k],
-               "tracking_state": np.full(25, 2, np.uint8), "has_orientation": True} for k in range(len(P))]
-    return m, bodies
+    return m, kinectron_bodies(m)
 
 
 def _publish(tx, pbody, pbodies, model, bodies, stop):

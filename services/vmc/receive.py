@@ -18,7 +18,7 @@ from bodycast import vmc, vmc_osc
 from bodycast.log import event
 from bodycast.skeleton import N_JOINTS, TRACKED
 
-from .send import model_joints
+from .send import ModelRest, model_joints
 
 log = logging.getLogger("vmc")
 
@@ -36,7 +36,7 @@ def udp_listener(bind: str, port: int) -> socket.socket:
     return s
 
 
-class Receiver:
+class Receiver(ModelRest):
     def __init__(self, drop, origin_m, skeleton: str = "model", rate_hz: float = 30.0, lost_s: float = 1.0,
                  orientations: bool = True):
         """drop(topic, reason, detail): counts a refusal (topic ``vmc.in`` for VMC input); origin_m: camera-space Unity origin;
@@ -56,13 +56,6 @@ class Receiver:
         self.last_rx = -1e9
         self.pending_since: float | None = None
         self.published = 0
-
-    def set_model_joints(self, joints_m: np.ndarray, scan_id: int) -> bool:
-        if self.skeleton != "model":
-            return False
-        self.rest = vmc.rest_from_joints(joints_m)
-        self.rest_from = f"scan {scan_id}"
-        return True
 
     def on_model(self, m) -> None:
         """A scan.body message: its bind-pose joints become the rest skeleton (skeleton=model)."""

@@ -64,7 +64,23 @@ def model_joints(m, drop) -> tuple[np.ndarray, int] | None:
     return j, int(model.scan_id)
 
 
-class Sender:
+class ModelRest:
+    """The rest skeleton both ends use: ``rest`` (bodycast.vmc), from the body model's bone lengths
+    when ``skeleton`` is ``model``; ``rest_from`` says where it came from."""
+    skeleton: str
+    rest: object
+    rest_from: str
+
+    def set_model_joints(self, joints_m: np.ndarray, scan_id: int) -> bool:
+        """Take the bone lengths of a body model's (25, 3) bind-pose joints (skeleton=model)."""
+        if self.skeleton != "model":
+            return False
+        self.rest = vmc.rest_from_joints(joints_m)
+        self.rest_from = f"scan {scan_id}"
+        return True
+
+
+class Sender(ModelRest):
     def __init__(self, drop, origin_m, positions: str = "rest", skeleton: str = "model"):
         """drop(topic, reason, detail): counts a refused input; origin_m: camera-space Unity origin
         (bodycast.vmc); positions: rest | measured; skeleton: model | default (where the rest
@@ -83,13 +99,6 @@ class Sender:
         self.frames = 0
         self.idle = 0
 
-    def set_model_joints(self, joints_m: np.ndarray, scan_id: int) -> bool:
-        """Take the bone lengths of a body model's (25, 3) bind-pose joints (skeleton=model)."""
-        if self.skeleton != "model":
-            return False
-        self.rest = vmc.rest_from_joints(joints_m)
-        self.rest_from = f"scan {scan_id}"
-        return True
 
     def on_message(self, m, now: float) -> bytes | None:
         """One bus message (net.skeleton, net.scan, sensor.bodies, scan.body) -> the datagram to
