@@ -1,8 +1,9 @@
 """bodycast rigger: entry point (reads config, wires the bus, loops). Work lives in sibling modules.
 
-Subscribes scan.capture (latched), builds the body model in a worker thread (build.py) and
-publishes it on scan.body (latched): a new capture gives a new model with a new scan_id. A capture
-no model can be built from (a view missing, views of different people, failed alignment...) is
+Subscribes scan.capture (latched), builds the body model (build.py) in a worker process started
+once (isolated.py; a native crash there is a counted ``build_crashed`` drop and a new worker, never
+a dead service), waited on by a latest-wins thread so health keeps answering, and publishes it on
+scan.body (latched): a new capture gives a new model with a new scan_id. A capture no model can be built from (a view missing, views of different people, failed alignment...) is
 a logged error and a counted drop (``bodycast health rigger``), never a model.
 """
 from __future__ import annotations
@@ -15,7 +16,8 @@ from bodycast.log import event
 from bodycast.service import Runtime
 
 from .errors import CaptureError
-from .build import Params, build_model
+from .build import Params
+from .isolated import IsolatedBuilder, WorkerError
 
 SETTINGS = [
     *COMMON,
@@ -58,10 +60,12 @@ def run(args) -> int:
     stats = {"models": 0, "failed": 0, "last_build_s": None, "last_scan_id": None, "last_error": None}
     log = logging.getLogger("rigger")  # the Runtime's logger
     # newest capture wins; every finished build is published (a newer capture then replaces it)
-    worker = LatestWins(lambda m: build_model(m.fields, params), "rigger-build", skip_superseded=False,
+    builder = IsolatedBuilder(params)  # the worker process: open3d/scipy imported there once, now
+    worker = LatestWins(lambda m: builder.build(m.fields), "rigger-build", skip_superseded=False,
                         on_start=lambda m: event(log, logging.INFO, "building body model",
                                                  capture_id=m.fields.get("capture_id"), method=params.method))
-    rt = Runtime("rigger", cfg, status=lambda: dict(stats, building=worker.running, method=params.method))
+    rt = Runtime("rigger", cfg, status=lambda: dict(stats, building=worker.running, method=params.method,
+                                                          worker_pid=builder.pid, worker_restarts=builder.restarts))
     bus = rt.bus
     bus.subscribe("scan.capture")
     pub = bus.publisher("scan.body")
@@ -73,6 +77,7 @@ def run(args) -> int:
             for d in worker.ready():
                 on_built(d, stats, bus, pub, log)
     finally:
+        builder.close()  # ends a running build too (SIGTERM to the worker), so the thread returns
         worker.close(wait=True)
         rt.close()
     return 0
@@ -88,6 +93,11 @@ def on_built(d, stats: dict, bus, pub, log) -> None:
         stats["last_error"] = str(e)
         bus.drops.drop("scan.capture", e.reason, e.detail)
         event(log, logging.ERROR, f"no body model from capture {cid}: {e.detail}", reason=e.reason, capture_id=cid)
+    elif isinstance(e, WorkerError):  # an exception in the worker process, its traceback with it
+        stats["failed"] += 1
+        stats["last_error"] = str(e)
+        bus.drops.drop("scan.capture", "build_error", str(e))
+        event(log, logging.ERROR, f"body model build failed: {e}\n{e.remote_traceback}", capture_id=cid)
     elif e is not None:  # a bug or an input nobody foresaw: count it, keep running
         stats["failed"] += 1
         stats["last_error"] = f"{type(e).__name__}: {e}"
