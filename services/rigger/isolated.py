@@ -64,6 +64,12 @@ def _serve(conn, params) -> None:
     detail)`` or ``("error", message, traceback)`` out; ``None`` or a closed pipe ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the rigger decides
     from .build import build_model  # the heavy imports (open3d, scipy), once per worker
+    if params.method == "template":  # read the template now, not on the first capture's clock
+        from bodycast import template_body
+        try:
+            template_body.load()
+        except template_body.TemplateMissing:  # each capture is refused with it (the rigger logged it)
+            pass
     conn.send(("ready",))
     while True:
         try:
