@@ -95,7 +95,7 @@ def test_rigger_survives_a_killed_worker_and_builds_the_next_capture(monkeypatch
         first = h["worker_pid"]
         assert first and h["worker_restarts"] == 0 and _alive(first)
         pub = bus.publisher("scan.capture")
-        sub = bus.subscribe("scan.body")
+        bus.subscribe("scan.body")
         hb.wait_subscribers(bus, pub, 1)
         os.kill(first, signal.SIGKILL)  # the first build finds its worker dead
         pub.publish(dict(cap, capture_id=1), seq=1)
