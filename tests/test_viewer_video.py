@@ -59,6 +59,7 @@ def test_a_slow_renderer_still_writes_a_new_pose_every_frame(stream, tmp_path, c
     os.environ["BODYCAST_PORT_OFFSET"] = str(port_offset())
     tx, rx = Bus("test-sender"), Bus("viewer")
     stop = threading.Event()
+    th = None
     r = Renderer((480, 270), hud=False)
     try:
         pbody, pbodies = tx.publisher("scan.body"), tx.publisher("sensor.bodies")
@@ -81,6 +82,8 @@ def test_a_slow_renderer_still_writes_a_new_pose_every_frame(stream, tmp_path, c
         spent = time.monotonic() - t
     finally:
         stop.set()
+        if th is not None:
+            th.join(5)  # the publisher polls tx: close it only once the thread is out
         r.close()
         tx.close()
         rx.close()
