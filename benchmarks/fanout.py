@@ -61,7 +61,10 @@ def measure(receivers: int = 100, depth: int = 1, fanout: int = 4, frames: int =
             input_path: str | None = None, paths: int = 1, per_leaf: int = MIN_PER_LEAF) -> dict:
     shape = tree_shape(receivers, depth, fanout, per_leaf)
     n_relays = sum(shape)
-    base = random.randrange(1000, 30000 - PORT_STEP * (n_relays + 2), PORT_STEP)
+    # every relay's ports (registry ports up to ~5710 + its offset) under the ephemeral range
+    # (32768+), where the kernel hands out client ports and a bind can fail "Address in use"
+    top = 32768 - 5800 - PORT_STEP * (n_relays + 2)
+    base = random.randrange(1000, max(top, 1001), PORT_STEP)
     env_s = loopback_env(base)
     skel = registry.load().topic("net.skeleton")
     two = "1" if paths == 2 else "0"

@@ -63,7 +63,7 @@ def shared_data(*relative: str) -> Path | tuple[Path, ...]:
     return found[0] if len(found) == 1 else found
 
 
-def kinectron_bodies(model) -> list[dict]:
+def kinectron_bodies(model, tracking_id: int = 5) -> list[dict]:
     """The real Kinect v2 recording (:data:`KINECTRON`, skipped when absent) as ``sensor.bodies``
     bodies moved onto ``model``'s root: one dict per frame, (25, 3) float32 metres camera space
     and (25, 4) float32 xyzw orientations."""
@@ -75,5 +75,5 @@ def kinectron_bodies(model) -> list[dict]:
     Q = np.array([[[j["orientationX"], j["orientationY"], j["orientationZ"], j["orientationW"]] for j in f["joints"]]
                   for f in d], np.float32)
     P = P - P[0, 0] + model.joints_m[0]
-    return [{"tracking_id": 5, "body_number": 0, "position_m": P[k], "orientation_xyzw": Q[k],
+    return [{"tracking_id": tracking_id, "body_number": 0, "position_m": P[k], "orientation_xyzw": Q[k],
              "tracking_state": np.full(25, 2, np.uint8), "has_orientation": True} for k in range(len(P))]

@@ -1,6 +1,5 @@
 """The viewer's message handling over real ZeroMQ sockets on loopback: net.scan + net.skeleton
 (helper codecs), local scan.body + sensor.bodies, bad messages counted and skipped."""
-import json
 import os
 import time
 
@@ -15,7 +14,7 @@ from bodycast.demo_person import body_model as makehuman_model
 from services.viewer.states import LIVE, PAUSED, WAITING_MODEL, WAITING_SKELETON
 
 from helpers_bus import port_offset, wait_subscribers
-from helpers_data import KINECTRON, shared_data
+from helpers_data import kinectron_bodies
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -36,13 +35,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def frames(model):
-    d = json.load(open(shared_data(KINECTRON)))
-    P = np.array([[[j["cameraX"], j["cameraY"], j["cameraZ"]] for j in f["joints"]] for f in d], np.float32)
-    Q = np.array([[[j["orientationX"], j["orientationY"], j["orientationZ"], j["orientationW"]] for j in f["joints"]]
-                  for f in d], np.float32)
-    P = P - P[0, 0] + model.joints_m[0]
-    return [{"tracking_id": 9, "body_number": 0, "position_m": P[k], "orientation_xyzw": Q[k],
-             "tracking_state": np.full(25, 2, np.uint8), "has_orientation": True} for k in range(len(P))]
+    return kinectron_bodies(model, tracking_id=9)
 
 
 def _pump(bus, viewer, seconds, until=None):
